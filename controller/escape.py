@@ -1,0 +1,335 @@
+"""Escape behaviour of one agent (thesis chapter 4): modes, transitions, total force.
+
+Frames and units: every position is in one world-aligned frame (x, y horizontal,
+z up) in metres; ``own.position`` is the agent's position in that frame, the
+neighbours' and predators' ``rel_pos`` are relative to it (``p_i - p_A``);
+velocities in m/s; times in s.
+
+The pure functions (``next_mode``, ``total_force``, ``desired_position``) hold the
+algorithm; ``EscapeController`` is the thin stateful wrapper that keeps the memory
+between control steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from controller import forces
+from controller.params import PassiveTrigger, SwarmParams
+
+Vec = NDArray[np.float64]
+
+
+class EscapeMode(str, Enum):
+    """The three escape modes of chapter 4."""
+
+    NORMAL = "normal"
+    ACTIVE = "active"
+    PASSIVE = "passive"
+
+
+class LedCode(str, Enum):
+    """Which blink code an agent shows: its identity, or the active-mode code f_AM (4.4.2)."""
+
+    IDENTITY = "identity"
+    ACTIVE = "active"
+
+
+@dataclass(frozen=True)
+class AgentState:
+    """The agent's own state in the world frame."""
+
+    position: Vec  # (3,) m
+    velocity: Vec  # (3,) m/s
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity"):
+            value = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
+            if value.shape != (3,):
+                raise ValueError(f"AgentState.{name} must have shape (3,), got {value.shape}")
+            object.__setattr__(self, name, value)
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    """A batch of observed swarm members: one row each."""
+
+    ids: NDArray[np.int64]  # (n,)
+    rel_pos: Vec  # (n, 3) m, relative to the agent
+    velocity: Vec  # (n, 3) m/s, world frame (from the tracker or states sharing)
+    active_code: NDArray[np.bool_] | None = None  # (n,) shows the active-mode LED code
+
+    def __post_init__(self) -> None:
+        ids = np.asarray(self.ids, dtype=np.int64).reshape(-1)
+        n = len(ids)
+        rel = forces.as_points(self.rel_pos, "Neighbours.rel_pos")
+        vel = forces.as_points(self.velocity, "Neighbours.velocity")
+        code = (np.zeros(n, dtype=bool) if self.active_code is None
+                else np.asarray(self.active_code, dtype=bool).reshape(-1))
+        if len(rel) != n or len(vel) != n or len(code) != n:
+            raise ValueError(
+                f"Neighbours fields disagree in length: ids {n}, rel_pos {len(rel)}, "
+                f"velocity {len(vel)}, active_code {len(code)}"
+            )
+        object.__setattr__(self, "ids", ids)
+        object.__setattr__(self, "rel_pos", rel)
+        object.__setattr__(self, "velocity", vel)
+        object.__setattr__(self, "active_code", code)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __getitem__(self, mask: NDArray[np.bool_] | slice) -> Neighbours:
+        return Neighbours(self.ids[mask], self.rel_pos[mask], self.velocity[mask],
+                          self.active_code[mask])
+
+    @staticmethod
+    def empty() -> Neighbours:
+        """No neighbours."""
+        return Neighbours(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+
+
+@dataclass(frozen=True)
+class Message:
+    """Escape state broadcast by one agent (the thesis' Communication, section 4.5)."""
+
+    sender: int
+    t: float  # s, when it was sent
+    mode: EscapeMode
+    predators: Vec = field(default_factory=lambda: np.zeros((0, 3)))  # (n,3) world positions
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mode", EscapeMode(self.mode))
+        object.__setattr__(self, "predators", forces.as_points(self.predators, "Message.predators"))
+
+
+@dataclass(frozen=True)
+class EscapeMemory:
+    """What an agent remembers between control steps."""
+
+    mode: EscapeMode = EscapeMode.NORMAL
+    t_passive_start: float = -np.inf  # s, start of the passive timer Tmr (4.4.2)
+    t_last_detection: float = -np.inf  # s, last own sighting of a predator within d_E2
+    previous_velocity: dict[int, Vec] = field(default_factory=dict)  # for delta (4.8)
+    active_by_message: bool = False  # Active because a message reported a predator (4.5)
+    last_predators: Vec = field(default_factory=lambda: np.zeros((0, 3)))  # (n,3) world, m
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything one control step sees."""
+
+    own: AgentState
+    neighbours: Neighbours
+    predators: Vec  # (n,3) m, predators detected by the agent itself, relative to it
+    obstacle_points: Vec  # (n,3) m, relative to the agent
+    messages: tuple[Message, ...] = ()
+
+
+@dataclass(frozen=True)
+class ForceBreakdown:
+    """The terms of the Total force (2.26), (4.4), (4.7), each ``(3,)``."""
+
+    cohesion: Vec
+    separation: Vec
+    alignment: Vec
+    obstacle: Vec
+    escape: Vec
+    following: Vec
+
+    @property
+    def total(self) -> Vec:
+        """F_T: the sum of the terms."""
+        return (self.cohesion + self.separation + self.alignment + self.obstacle
+                + self.escape + self.following)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The result of one control step."""
+
+    desired_position: Vec  # (3,) m, for the position controller (2.32)
+    desired_velocity: Vec  # (3,) m/s, v' of (2.29)
+    mode: EscapeMode
+    led_code: LedCode
+    message: Message
+    forces: ForceBreakdown
+    predators: Vec  # (n,3) world positions of the predators the escape force used
+
+
+def velocity_variance(v_now: ArrayLike, v_prev: ArrayLike) -> Vec:
+    """The thesis' velocity variance delta (4.8) per row of ``(n,3)`` velocities; 0 at rest."""
+    now = forces.as_points(v_now, "v_now")
+    prev = forces.as_points(v_prev, "v_prev")
+    num = np.linalg.norm(now - prev, axis=1)
+    den = np.linalg.norm(now, axis=1) + np.linalg.norm(prev, axis=1)
+    return np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)  # (4.8)
+
+
+def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams) -> bool:
+    """Section 4.4.2: does a neighbour's behaviour reveal a predator?"""
+    esc = params.escape
+    assert esc is not None
+    if esc.passive_trigger is PassiveTrigger.LED_CODE:
+        return bool(np.any(nb.active_code))
+    known = [i for i, nid in enumerate(nb.ids) if int(nid) in memory.previous_velocity]
+    if not known:
+        return False
+    prev = np.stack([memory.previous_velocity[int(nb.ids[i])] for i in known])
+    delta = velocity_variance(nb.velocity[known], prev)
+    return bool(np.any(delta > esc.delta_th))
+
+
+def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmParams,
+              communication: bool) -> tuple[EscapeMemory, Vec]:
+    """One transition of the escape state machine (sections 4.4 and 4.5).
+
+    Returns the new memory and the ``(n,3)`` world positions of the predators that
+    the Escape force must avoid (empty unless the new mode is Active).
+    """
+    esc = params.escape
+    if esc is None:
+        raise ValueError("these parameters have no escape behaviour (Boids alone)")
+    own_pos = obs.own.position
+    dist = np.linalg.norm(obs.predators, axis=1)
+    seen = obs.predators[dist < esc.d_e2]
+    t_last = t if len(seen) else memory.t_last_detection
+    last_predators = seen + own_pos if len(seen) else memory.last_predators
+    prev_vel = {int(i): v.copy() for i, v in zip(obs.neighbours.ids, obs.neighbours.velocity)}
+    base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
+                   active_by_message=False, last_predators=last_predators)
+
+    # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode.
+    if np.any(dist < esc.d_e1):
+        return replace(base, mode=EscapeMode.ACTIVE), seen + own_pos
+    # 4.4.3: an Active agent stays Active while it sees the predator within d_E2, and
+    # for t_nd after it lost sight of it (escaping from where it last saw it).
+    own_active = memory.mode is EscapeMode.ACTIVE and not memory.active_by_message
+    if own_active and len(seen):
+        return replace(base, mode=EscapeMode.ACTIVE), seen + own_pos
+    if own_active and len(obs.predators) == 0 and t - memory.t_last_detection <= esc.t_nd:
+        return replace(base, mode=EscapeMode.ACTIVE), memory.last_predators
+
+    if communication:
+        # 4.5: without an own detection the messages decide. A message reporting
+        # Active with a predator makes the agent Active when that predator is within
+        # d_E2 of it, else Passive; when no message reports Active, Normal (passive
+        # agents do not hold each other passive).
+        reported = [m.predators for m in obs.messages
+                    if m.mode is EscapeMode.ACTIVE and len(m.predators)]
+        if reported:
+            predators = np.concatenate(reported)
+            near = predators[np.linalg.norm(predators - own_pos, axis=1) < esc.d_e2]
+            if len(near):
+                return replace(base, mode=EscapeMode.ACTIVE, active_by_message=True), near
+            mode = EscapeMode.PASSIVE
+            start = t if memory.mode is not EscapeMode.PASSIVE else memory.t_passive_start
+            return replace(base, mode=mode, t_passive_start=start), np.zeros((0, 3))
+        return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
+
+    # 4.4.3: Passive ends when the timer Tmr has run for t_esc.
+    if memory.mode is EscapeMode.PASSIVE:
+        if t - memory.t_passive_start < esc.t_esc:
+            return replace(base, mode=EscapeMode.PASSIVE), np.zeros((0, 3))
+        return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
+    # 4.4.2: a Normal agent (or one whose Active mode just ended) turns Passive on a
+    # neighbour's velocity variance or active-mode LED code, and starts Tmr.
+    if _passive_evidence(memory, obs.neighbours, params):
+        return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t), np.zeros((0, 3))
+    return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
+
+
+def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
+                params: SwarmParams) -> ForceBreakdown:
+    """The Total force of a mode: (2.26) Normal, (4.4) Active, (4.7) Passive.
+
+    Only neighbours within r_B count (section 2.1).
+    """
+    nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b)]
+    zero = np.zeros(3)
+    mode_params = params.passive if mode is EscapeMode.PASSIVE else params.normal
+    assert mode_params is not None
+    f_o = (forces.obstacle(obs.obstacle_points, obs.own.velocity, params.obstacle)
+           if params.obstacle is not None else zero)
+    f_e = zero
+    if mode is EscapeMode.ACTIVE and len(predators_world):
+        assert params.escape is not None
+        f_e = forces.escape(predators_world - obs.own.position, params.escape.force)
+    f_f = zero
+    if mode is EscapeMode.PASSIVE:
+        assert params.following is not None
+        f_f = forces.following(nb.velocity, params.following)
+    return ForceBreakdown(
+        cohesion=forces.cohesion(nb.rel_pos, mode_params.cohesion),
+        separation=forces.separation(nb.rel_pos, mode_params.separation),
+        alignment=forces.alignment(nb.velocity, params.alignment_k_a),
+        obstacle=f_o,
+        escape=f_e,
+        following=f_f,
+    )
+
+
+def desired_position(own: AgentState, force: ArrayLike, dt: float,
+                     mass: float = 1.0) -> tuple[Vec, Vec]:
+    """New desired position (2.32) and velocity (2.29) after ``dt`` seconds of ``force``."""
+    if not dt >= 0.0:
+        raise ValueError(f"dt must be non-negative, got {dt}")
+    a = np.asarray(force, dtype=np.float64).reshape(3) / mass  # (2.27)
+    k_pa = 1.0  # m s^-2, k_pv k_va
+    v_new = own.velocity + a * dt  # (2.29), k_vv = 1, k_va = 1
+    p_new = own.position + own.velocity * dt + 0.5 * k_pa * a * dt**2  # (2.32)
+    return p_new, v_new
+
+
+class EscapeController:
+    """The decision-making of one MAV: Boids plus escape behaviour, step by step.
+
+    Deterministic: the same observations at the same times give the same decisions.
+    With ``params.escape`` None it is Boids alone (the agent stays Normal).
+    """
+
+    def __init__(self, agent_id: int, params: SwarmParams, communication: bool = False,
+                 t_start: float | None = None) -> None:
+        self.agent_id = int(agent_id)
+        self.params = params
+        self.communication = bool(communication)
+        self.memory = EscapeMemory()
+        self._t_prev = t_start
+
+    @property
+    def mode(self) -> EscapeMode:
+        """The current escape mode."""
+        return self.memory.mode
+
+    def step(self, own: AgentState, neighbours: Neighbours, predators: ArrayLike,
+             obstacle_points: ArrayLike, messages: tuple[Message, ...] | list[Message],
+             t: float) -> Decision:
+        """One control step at time ``t`` (s); see ``Observation`` for the inputs' frames."""
+        if self._t_prev is not None and t < self._t_prev:
+            raise ValueError(f"control step at t={t} s is earlier than the last one ({self._t_prev} s)")
+        obs = Observation(own, neighbours, forces.as_points(predators, "predators"),
+                          forces.as_points(obstacle_points, "obstacle_points"), tuple(messages))
+        if self.params.has_escape:
+            self.memory, predators_world = next_mode(self.memory, obs, t, self.params,
+                                                     self.communication)
+        else:
+            predators_world = np.zeros((0, 3))
+        breakdown = total_force(self.memory.mode, obs, predators_world, self.params)
+        dt = 0.0 if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        p_new, v_new = desired_position(own, breakdown.total, dt)
+        mode = self.memory.mode
+        return Decision(
+            desired_position=p_new,
+            desired_velocity=v_new,
+            mode=mode,
+            led_code=LedCode.ACTIVE if mode is EscapeMode.ACTIVE else LedCode.IDENTITY,
+            message=Message(self.agent_id, t, mode,
+                            predators_world if mode is EscapeMode.ACTIVE else np.zeros((0, 3))),
+            forces=breakdown,
+            predators=predators_world,
+        )

@@ -1,0 +1,171 @@
+"""The forces of the Boids swarm with escape behaviour (thesis chapters 2 and 4).
+
+Every force takes ``(n, 3)`` float arrays of the agent's neighbours (relative
+positions ``p_i = p_Ai - p_A`` in metres, or velocities in m/s, all in one
+world-aligned frame) and returns a ``(3,)`` dimensionless force (mass 1).
+``n`` in the averages is the number of rows passed in; an empty set gives a
+zero vector. A zero vector has no direction, so its term is zero: no force is
+ever NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from controller.params import (
+    CohesionParams,
+    EscapeForceParams,
+    FollowingParams,
+    ObstacleParams,
+    SeparationParams,
+)
+
+Vec = NDArray[np.float64]
+
+_PARALLEL_TOL = 1e-9  # relative norm below which a projected velocity counts as zero
+
+
+def as_points(values: ArrayLike, name: str = "points") -> Vec:
+    """``values`` as an ``(n, 3)`` float64 array; raises ValueError on another shape."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {arr.shape}")
+    return arr
+
+
+def unit_vectors(vectors: Vec, tol: float | Vec = 0.0) -> tuple[Vec, Vec]:
+    """Norms ``(n,)`` and unit vectors ``(n, 3)`` of ``vectors``; a vector whose norm is at
+    most ``tol`` (scalar or ``(n,)``) has no direction and stays zero."""
+    norms = np.linalg.norm(vectors, axis=1)
+    has_dir = norms > tol
+    safe = np.where(has_dir, norms, 1.0)
+    return norms, np.where(has_dir[:, None], vectors / safe[:, None], 0.0)
+
+
+def _shifted_distance(norms: Vec, l: float, l_min: float) -> Vec:  # noqa: E741
+    """(2.12), (2.19), (4.3): ``||p|| - l`` where ``||p|| > l + l_min``, else ``l_min``."""
+    return np.where(norms > l + l_min, norms - l, l_min)
+
+
+def _inverse_sqrt_gain(k: float, p2: Vec, d: float) -> Vec:
+    """``k (sqrt(p2)/p2 - sqrt(d)/d)`` for ``p2 < d``, else 0 (2.18, 2.23, 4.2)."""
+    return np.where(p2 < d, k * (1.0 / np.sqrt(p2) - 1.0 / np.sqrt(d)), 0.0)
+
+
+def neighbourhood(rel_pos: ArrayLike, r_b: float) -> NDArray[np.bool_]:
+    """Mask ``(n,)`` of the neighbours that count: closer than r_B (section 2.1)."""
+    pts = as_points(rel_pos, "rel_pos")
+    return np.linalg.norm(pts, axis=1) < r_b
+
+
+def cohesion_gain(distance: ArrayLike, p: CohesionParams) -> Vec:
+    """epsilon_i of the Cohesion force (2.4) for distances ``||p_i||`` (m)."""
+    p2 = np.asarray(distance, dtype=np.float64) - p.l  # (2.5)
+    c = p.k_1c * (p.d_c - p.d_min) ** 2  # (2.6)
+    # (2.4); at p2 == d_min both of the first two branches give 0, so it joins the first;
+    # the log branch is evaluated only where its argument is >= 1.
+    log_arg = p.k_3c * np.maximum(p2 - p.d_c, 0.0) + 1.0
+    return np.select(
+        [p2 <= p.d_min, p2 < p.d_c],
+        [0.0, p.k_1c * (p2 - p.d_min) ** 2],
+        p.k_2c * np.log(log_arg) + c,
+    )
+
+
+def cohesion(rel_pos: ArrayLike, p: CohesionParams) -> Vec:
+    """Cohesion force F_C (2.3): mean of epsilon_i p_i/||p_i|| over the ``(n,3)`` neighbours."""
+    pts = as_points(rel_pos, "rel_pos")
+    if len(pts) == 0:
+        return np.zeros(3)
+    norms, units = unit_vectors(pts)
+    eps = cohesion_gain(norms, p)
+    return (eps[:, None] * units).sum(axis=0) / len(pts)  # (2.3)
+
+
+def separation_gain(distance: ArrayLike, p: SeparationParams) -> Vec:
+    """epsilon_i of the Separation force (2.11) for distances ``||p_i||`` (m)."""
+    p2 = _shifted_distance(np.asarray(distance, dtype=np.float64), p.l, p.l_min)  # (2.12)
+    inv_d_max = 1.0 / np.sqrt(p.d_max)
+    c = p.k_1s * (p.d_s - p.d_max) ** 2 - p.k_2s * (1.0 / np.sqrt(p.d_s) - inv_d_max)  # (2.13)
+    # (2.11); the branches are continuous at d_S and d_max, so the boundaries' side is moot.
+    return np.select(
+        [p2 >= p.d_max, p2 > p.d_s],
+        [0.0, p.k_1s * (p2 - p.d_max) ** 2],
+        p.k_2s * (1.0 / np.sqrt(p2) - inv_d_max) + c,
+    )
+
+
+def separation(rel_pos: ArrayLike, p: SeparationParams) -> Vec:
+    """Separation force F_S (2.10): minus the sum (not the mean) of epsilon_i p_i/||p_i||."""
+    pts = as_points(rel_pos, "rel_pos")
+    if len(pts) == 0:
+        return np.zeros(3)
+    norms, units = unit_vectors(pts)
+    eps = separation_gain(norms, p)
+    return -(eps[:, None] * units).sum(axis=0)  # (2.10)
+
+
+def alignment(velocities: ArrayLike, k_a: float) -> Vec:
+    """Alignment force F_A (2.16): the mean of k_A v_i over the ``(n,3)`` velocities (m/s)."""
+    vel = as_points(velocities, "velocities")
+    if len(vel) == 0:
+        return np.zeros(3)
+    return k_a * vel.mean(axis=0)  # (2.16)
+
+
+def obstacle_terms(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams) -> tuple[Vec, Vec]:
+    """Per-point repulsive F_O1,i (2.17) and orthogonal F_O2,i (2.22) forces, each ``(n,3)``.
+
+    ``rel_points`` are obstacle points relative to the agent (m), ``velocity`` the
+    agent's own ``(3,)`` velocity (m/s).
+    """
+    pts = as_points(rel_points, "rel_points")
+    v = np.asarray(velocity, dtype=np.float64).reshape(3)
+    norms, units = unit_vectors(pts)
+    p_o2 = _shifted_distance(norms, p.r_o, p.l_min)  # (2.19), (2.24)
+    eps_1 = _inverse_sqrt_gain(p.k_o1, p_o2, p.d_o_max)  # (2.18)
+    eps_2 = _inverse_sqrt_gain(p.k_o2, p_o2, p.d_o_max)  # (2.23)
+    f_o1 = -eps_1[:, None] * units  # (2.17)
+    # v^P = P v with P = I - u u^T (2.20), (2.21), for every point at once. A v^P that
+    # is zero up to rounding (v along p_O) has no direction; nor has a coincident point.
+    v_p = v[None, :] - (units @ v)[:, None] * units
+    _, v_p_units = unit_vectors(v_p, tol=_PARALLEL_TOL * np.linalg.norm(v))
+    f_o2 = np.where((norms > 0.0)[:, None], eps_2[:, None] * v_p_units, 0.0)  # (2.22)
+    return f_o1, f_o2
+
+
+def obstacle(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams) -> Vec:
+    """Obstacle force F_O (2.25): mean over the ``(n,3)`` points of F_O1,i + F_O2,i."""
+    f_o1, f_o2 = obstacle_terms(rel_points, velocity, p)
+    if len(f_o1) == 0:
+        return np.zeros(3)
+    return (f_o1 + f_o2).sum(axis=0) / len(f_o1)  # (2.25)
+
+
+def escape_gain(distance: ArrayLike, p: EscapeForceParams) -> Vec:
+    """epsilon_p of the Escape force (4.2) for predator distances (m)."""
+    p2 = _shifted_distance(np.asarray(distance, dtype=np.float64), p.l, p.l_min)  # (4.3)
+    return _inverse_sqrt_gain(p.k_e, p2, p.d_e2)  # (4.2)
+
+
+def escape(rel_predators: ArrayLike, p: EscapeForceParams) -> Vec:
+    """Escape force F_E (4.1): away from the ``(n,3)`` predators' relative positions."""
+    pts = as_points(rel_predators, "rel_predators")
+    if len(pts) == 0:
+        return np.zeros(3)
+    norms, units = unit_vectors(pts)
+    eps = escape_gain(norms, p)
+    return -(eps[:, None] * units).sum(axis=0) / len(pts)  # (4.1)
+
+
+def following(velocities: ArrayLike, p: FollowingParams) -> Vec:
+    """Following force F_F (4.5): mean of epsilon_i v_i/||v_i|| over the ``(n,3)`` velocities."""
+    vel = as_points(velocities, "velocities")
+    if len(vel) == 0:
+        return np.zeros(3)
+    speeds, units = unit_vectors(vel)
+    eps = p.k_f * np.log(p.k_v * speeds + p.d_f)  # (4.6)
+    return (eps[:, None] * units).sum(axis=0) / len(vel)  # (4.5)

@@ -1,0 +1,354 @@
+"""Typed, frozen parameter objects of the swarm controller, and the thesis' parameter tables.
+
+Field names are the thesis' symbols (Novák 2020, chapters 2 and 4). Units: metres,
+seconds; the forces are dimensionless (mass 1), so gains carry the units that make
+them so (k_1C in m^-2, k_2S in m^(1/2), k_A in s/m). Presets hold Tables 2.1, 2.2,
+4.1, 4.2, B.1-B.7, C.1 and C.2 as transcribed in ``reference/thesis_tables.md``;
+cells that the thesis' text garbled take the value of the same symbol in the
+closest legible table, and each such cell is listed in the preset's ``notes``.
+
+This module does no I/O: ``to_dict``/``from_dict`` are the seam that the YAML
+loader of ``sim.config`` uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+
+def _check_positive(obj: Any, *names: str) -> None:
+    """Raise ValueError naming the first field of ``names`` that is not in R+."""
+    for name in names:
+        value = getattr(obj, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class CohesionParams:
+    """Cohesion force parameters, equations (2.3)-(2.6)."""
+
+    d_min: float  # m, below it no attraction
+    d_c: float  # m, end of the quadratic part
+    k_1c: float  # m^-2, gain of the quadratic part
+    k_2c: float  # 1, gain of the logarithmic part
+    k_3c: float = 1.0  # m^-1
+    l: float = 1.0  # m, subtracted from the distance (2.5)  # noqa: E741
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "d_min", "d_c", "k_1c", "k_2c", "k_3c", "l")
+        if self.d_min >= self.d_c:
+            raise ValueError(f"CohesionParams.d_min ({self.d_min}) must be below d_c ({self.d_c})")
+
+
+@dataclass(frozen=True)
+class SeparationParams:
+    """Separation force parameters, equations (2.10)-(2.13)."""
+
+    d_max: float  # m, beyond it no repulsion
+    d_s: float  # m, end of the quadratic part
+    k_1s: float  # m^-2, gain of the quadratic part
+    k_2s: float  # m^(1/2), gain of the inverse-square-root part
+    l: float = 1.0  # m  # noqa: E741
+    l_min: float = 1e-4  # m, floor of the shifted distance (2.12)
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "d_max", "d_s", "k_1s", "k_2s", "l", "l_min")
+        if self.d_s >= self.d_max:
+            raise ValueError(f"SeparationParams.d_s ({self.d_s}) must be below d_max ({self.d_max})")
+
+
+@dataclass(frozen=True)
+class ObstacleParams:
+    """Obstacle repulsive and orthogonal force parameters, equations (2.17)-(2.25)."""
+
+    k_o1: float  # m^(1/2), repulsive gain
+    k_o2: float  # m^(1/2), orthogonal gain
+    r_o: float  # m, subtracted from the distance (2.19)
+    d_o_max: float  # m, beyond it no force
+    l_min: float = 1e-4  # m
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "k_o1", "k_o2", "r_o", "d_o_max", "l_min")
+
+
+@dataclass(frozen=True)
+class EscapeForceParams:
+    """Escape force parameters, equations (4.1)-(4.3)."""
+
+    k_e: float  # m^(1/2)
+    d_e2: float  # m, beyond it no force
+    l: float = 1.0  # m  # noqa: E741
+    l_min: float = 1e-4  # m
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "k_e", "d_e2", "l", "l_min")
+
+
+@dataclass(frozen=True)
+class FollowingParams:
+    """Following force parameters, equations (4.5)-(4.6)."""
+
+    k_f: float  # 1
+    d_f: float  # 1, offset inside the logarithm
+    k_v: float = 1.0  # s/m
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "k_f", "d_f", "k_v")
+
+
+class PassiveTrigger(str, Enum):
+    """What makes an agent without communication switch to Passive mode (section 4.4.2)."""
+
+    VELOCITY = "velocity"  # a neighbour's velocity variance delta (4.8) above delta_TH
+    LED_CODE = "led_code"  # a neighbour shows the active-mode blink code f_AM
+
+
+@dataclass(frozen=True)
+class EscapeParams:
+    """Escape behaviour parameters (chapter 4): force gains and mode transitions."""
+
+    k_e: float  # m^(1/2), escape force gain (4.2)
+    d_e1: float  # m, a predator closer than this makes the agent Active (4.4.1)
+    d_e2: float  # m, escape force range (4.2); Active ends beyond it (4.4.3)
+    t_nd: float  # s, Active ends after this long without detection (4.4.3)
+    t_esc: float  # s, Passive ends after this long (4.4.3)
+    delta_th: float | None = None  # 1, threshold of (4.8); None where the LED code is used
+    passive_trigger: PassiveTrigger = PassiveTrigger.VELOCITY
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
+        _check_positive(self, "k_e", "d_e1", "d_e2", "t_nd", "t_esc")
+        if self.delta_th is not None:
+            _check_positive(self, "delta_th")
+        if self.passive_trigger is PassiveTrigger.VELOCITY and self.delta_th is None:
+            raise ValueError("EscapeParams.delta_th is required when passive_trigger is 'velocity'")
+
+    @property
+    def force(self) -> EscapeForceParams:
+        """The parameters of the Escape force (4.1)-(4.3)."""
+        return EscapeForceParams(k_e=self.k_e, d_e2=self.d_e2)
+
+
+@dataclass(frozen=True)
+class ModeParams:
+    """Cohesion and Separation parameters of one escape mode (Tables 4.1, 4.2)."""
+
+    cohesion: CohesionParams
+    separation: SeparationParams
+
+
+@dataclass(frozen=True)
+class SwarmParams:
+    """The full parameter set of one agent's controller (one thesis table)."""
+
+    r_b: float  # m, neighbourhood radius (section 2.1)
+    normal: ModeParams
+    passive: ModeParams | None = None  # None for Boids without escape behaviour
+    alignment_k_a: float = 0.1  # s/m, (2.16)
+    obstacle: ObstacleParams | None = None  # None where the table lists none
+    escape: EscapeParams | None = None  # None for Boids without escape behaviour
+    following: FollowingParams | None = None
+    name: str = ""
+    notes: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "r_b")
+        if not math.isfinite(self.alignment_k_a):
+            raise ValueError(f"SwarmParams.alignment_k_a must be finite, got {self.alignment_k_a!r}")
+        if self.escape is not None and (self.passive is None or self.following is None):
+            raise ValueError("SwarmParams with escape behaviour need 'passive' and 'following'")
+
+    @property
+    def has_escape(self) -> bool:
+        """Whether the escape behaviour of chapter 4 is on (False for Boids alone)."""
+        return self.escape is not None
+
+    @staticmethod
+    def presets() -> list[str]:
+        """Names of the built-in parameter tables."""
+        return list(_PRESETS)
+
+    @staticmethod
+    def preset(name: str) -> SwarmParams:
+        """The parameter set of a thesis table, e.g. ``"gazebo-4-uvdar"`` (Table B.3)."""
+        try:
+            return _PRESETS[name]
+        except KeyError:
+            raise ValueError(
+                f"unknown parameter preset {name!r}; known: {', '.join(_PRESETS)}"
+            ) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain nested dict (YAML-ready) of every field."""
+        out = dataclasses.asdict(self)
+        out["notes"] = list(self.notes)
+        if self.escape is not None:
+            out["escape"]["passive_trigger"] = self.escape.passive_trigger.value
+        return out
+
+    @staticmethod
+    def from_dict(data: dict[str, Any], base: SwarmParams | None = None) -> SwarmParams:
+        """Build from a nested dict; keys absent from ``data`` come from ``base``.
+
+        An unknown key raises ValueError naming its dotted path.
+        """
+        start = base.to_dict() if base is not None else {}
+        merged = _merge(start, data, "")
+        return _build(SwarmParams, merged, "")
+
+
+_NESTED: dict[tuple[type, str], type] = {
+    (SwarmParams, "normal"): ModeParams,
+    (SwarmParams, "passive"): ModeParams,
+    (SwarmParams, "obstacle"): ObstacleParams,
+    (SwarmParams, "escape"): EscapeParams,
+    (SwarmParams, "following"): FollowingParams,
+    (ModeParams, "cohesion"): CohesionParams,
+    (ModeParams, "separation"): SeparationParams,
+}
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any], path: str) -> dict[str, Any]:
+    if not isinstance(over, dict):
+        raise ValueError(f"{path or 'parameters'} must be a mapping, got {type(over).__name__}")
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value, f"{path}{key}.")
+        else:
+            out[key] = value
+    return out
+
+
+def _build(cls: type, data: dict[str, Any], path: str) -> Any:
+    if not isinstance(data, dict):
+        raise ValueError(f"{path.rstrip('.') or 'parameters'} must be a mapping")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"unknown parameter key '{path}{unknown[0]}'")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        sub = _NESTED.get((cls, key))
+        if sub is not None and value is not None:
+            value = _build(sub, value, f"{path}{key}.")
+        elif key == "notes":
+            value = tuple(value)
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"{path.rstrip('.') or 'parameters'}: {exc}") from None
+
+
+# --- the thesis' tables ----------------------------------------------------------------
+
+_NORMAL = ModeParams(
+    CohesionParams(d_min=4.0, d_c=6.0, k_1c=0.1, k_2c=1.0),  # Table 2.1
+    SeparationParams(d_max=4.0, d_s=2.0, k_1s=0.075, k_2s=1.45),  # Table 2.2
+)
+_PASSIVE_STATES = ModeParams(  # B.2 passive columns
+    CohesionParams(d_min=4.0, d_c=6.0, k_1c=0.1, k_2c=0.42),
+    SeparationParams(d_max=4.0, d_s=2.0, k_1s=0.075, k_2s=1.45),
+)
+_PASSIVE_UVDAR = ModeParams(  # Tables 4.1, 4.2 (= B.3 passive columns)
+    CohesionParams(d_min=3.5, d_c=5.5, k_1c=0.2, k_2c=1.5),
+    SeparationParams(d_max=3.5, d_s=1.5, k_1s=0.175, k_2s=1.95),
+)
+
+
+def _obstacle(k: float, r_o: float = 1.5, d_o_max: float = 6.0) -> ObstacleParams:
+    return ObstacleParams(k_o1=k, k_o2=k, r_o=r_o, d_o_max=d_o_max)
+
+
+def _velocity_escape(k_e: float, d_e2: float, t_nd: float = 3.0) -> EscapeParams:
+    return EscapeParams(k_e=k_e, d_e1=10.0, d_e2=d_e2, t_nd=t_nd, t_esc=30.0, delta_th=0.75)
+
+
+def _led_escape(k_e: float, d_e1: float, d_e2: float, t_nd: float, t_esc: float) -> EscapeParams:
+    return EscapeParams(
+        k_e=k_e, d_e1=d_e1, d_e2=d_e2, t_nd=t_nd, t_esc=t_esc,
+        passive_trigger=PassiveTrigger.LED_CODE,
+    )
+
+
+_PRESETS: dict[str, SwarmParams] = {
+    p.name: p
+    for p in (
+        SwarmParams(
+            name="thesis-2.1-2.2", r_b=10.0, normal=_NORMAL, obstacle=_obstacle(4.0),
+            notes=("Tables 2.1, 2.2; k_A from (2.16); obstacle values from Figures 2.10, 2.11;",
+                   "r_B is not given in chapter 2: 10 m as in Table B.3"),
+        ),
+        SwarmParams(
+            name="thesis-4.1-4.2", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            obstacle=_obstacle(4.0),
+            escape=_led_escape(k_e=7.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
+            following=FollowingParams(k_f=3.0, d_f=1.0),
+            notes=("Tables 4.1, 4.2; k_E, d_E2 from Figure 4.3, k_F, d_F from Figure 4.5,",
+                   "d_E1 from section 4.1; r_B, t_nd, t_ESC and obstacles as in Table B.3"),
+        ),
+        SwarmParams(
+            name="matlab-50", r_b=15.0, normal=_NORMAL, passive=_PASSIVE_STATES,
+            obstacle=_obstacle(4.0), escape=_velocity_escape(k_e=7.0, d_e2=10.0),
+            following=FollowingParams(k_f=1.0, d_f=1.0),
+            notes=("Table B.1; illegible cells d_min^P=4, d_C^P=6, k_2C^P=0.42, delta_TH=0.75",
+                   "taken from Table B.2"),
+        ),
+        SwarmParams(
+            name="gazebo-6-states", r_b=8.0, normal=_NORMAL, passive=_PASSIVE_STATES,
+            obstacle=_obstacle(4.0), escape=_velocity_escape(k_e=7.0, d_e2=15.0),
+            following=FollowingParams(k_f=3.0, d_f=1.0),
+            notes=("Table B.2",),
+        ),
+        SwarmParams(
+            name="gazebo-4-uvdar", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            obstacle=_obstacle(4.0),
+            escape=_led_escape(k_e=5.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
+            following=FollowingParams(k_f=0.1, d_f=1.0),
+            notes=("Table B.3; passive mode on the active-mode LED code",),
+        ),
+        SwarmParams(
+            name="boids-states", r_b=8.0, normal=_NORMAL,
+            obstacle=_obstacle(3.0, r_o=1.6, d_o_max=5.0),
+            notes=("Table B.4 (Boids without escape behaviour, states sharing, 6 MAVs)",),
+        ),
+        SwarmParams(
+            name="boids-uvdar", r_b=8.0, normal=_NORMAL,
+            obstacle=_obstacle(3.0, r_o=1.6, d_o_max=5.0),
+            notes=("Table B.5 (Boids without escape behaviour, UVDAR, 4 MAVs)",),
+        ),
+        SwarmParams(
+            name="obstacles-6-states", r_b=8.0, normal=_NORMAL, passive=_PASSIVE_STATES,
+            obstacle=_obstacle(6.0), escape=_velocity_escape(k_e=5.0, d_e2=15.0),
+            following=FollowingParams(k_f=3.0, d_f=1.0),
+            notes=("Table B.6; illegible cells d_E1=10, d_min^P=4, d_C^P=6, k_1C^P=0.1,",
+                   "d_max^P=4, d_S^P=2, delta_TH=0.75, t_ESC=30, t_nd=3, r_O=1.5 from Table B.2"),
+        ),
+        SwarmParams(
+            name="obstacles-4-uvdar", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            obstacle=_obstacle(6.0, r_o=1.6),
+            escape=_led_escape(k_e=5.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
+            following=FollowingParams(k_f=0.1, d_f=1.0),
+            notes=("Table B.7; passive mode on the active-mode LED code",),
+        ),
+        SwarmParams(
+            name="experiment-comm", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            escape=_led_escape(k_e=7.0, d_e1=10.0, d_e2=15.0, t_nd=3.0, t_esc=30.0),
+            following=FollowingParams(k_f=0.1, d_f=1.0),
+            notes=("Table C.1; illegible cells r_B=10, d_E1=10, d_E2=15, k_2C^P=1.5 from",
+                   "Tables C.2/B.3; no obstacle parameters were listed"),
+        ),
+        SwarmParams(
+            name="experiment-nocomm", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            escape=_led_escape(k_e=7.0, d_e1=9.5, d_e2=12.0, t_nd=3.0, t_esc=25.0),
+            following=FollowingParams(k_f=0.1, d_f=1.0),
+            notes=("Table C.2; illegible cell d_F=1 from Table C.1; no obstacle parameters",),
+        ),
+    )
+}
