@@ -1,0 +1,17 @@
+"""Camera models (pinhole, OpenCV fisheye, OCamCalib), their files, and camera rigs."""
+
+from uvdar.camera.io import default_uv_camera, load
+from uvdar.camera.models import CameraModel, FisheyeCamera, OCamCamera, PinholeCamera
+from uvdar.camera.rig import CameraRig, MountedCamera, default_rig
+
+__all__ = [
+    "CameraModel",
+    "CameraRig",
+    "FisheyeCamera",
+    "MountedCamera",
+    "OCamCamera",
+    "PinholeCamera",
+    "default_rig",
+    "default_uv_camera",
+    "load",
+]
