@@ -124,6 +124,12 @@ class CodeSet:
             if not seqs or any(len(s) == 0 for s in seqs):
                 raise ValueError("empty code")
             object.__setattr__(self, "bits", seqs)
+            lengths = np.array([len(b) for b in seqs])
+            table = np.zeros((len(seqs), lengths.max()), dtype=bool)
+            for i, b in enumerate(seqs):
+                table[i, : len(b)] = b
+            object.__setattr__(self, "_lengths", lengths)
+            object.__setattr__(self, "_table", table)
         else:
             f = np.asarray(self.frequency, dtype=np.float64).ravel()
             if len(f) == 0 or np.any(~(f > 0)):
@@ -142,12 +148,8 @@ class CodeSet:
         if self.frequency is not None:
             phase = tt * self.frequency[code_arr]
             return (phase - np.floor(phase)) < 0.5
-        lengths = np.array([len(b) for b in self.bits])
-        table = np.zeros((len(self.bits), lengths.max()), dtype=bool)
-        for i, b in enumerate(self.bits):
-            table[i, : len(b)] = b
-        bit = np.floor(tt * self.bit_rate).astype(np.int64) % lengths[code_arr]
-        return table[code_arr, bit]
+        bit = np.floor(tt * self.bit_rate).astype(np.int64) % self._lengths[code_arr]
+        return self._table[code_arr, bit]
 
 
 _FREQ = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*hz\s*$", re.IGNORECASE)

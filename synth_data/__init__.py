@@ -1,0 +1,1 @@
+"""Synthetic data: UV camera frames of blinking LEDs (analytic and pyrender renderers)."""

@@ -1,0 +1,288 @@
+"""Fast analytic renderer of UV camera frames: blinking LEDs as physically motivated blobs.
+
+Per LED and frame: project it through the camera model at several instants of
+the exposure (motion blur), weight by its emission cone ``max(0, cos a)^m`` and
+the inverse square of its distance, by the exposure time and by its blink state
+at each instant (with the LED clock's offset), spread it with a point-spread
+function (pixel-integrated Gaussian core plus a wide blooming halo), add
+Poisson-like shot noise, on top of a UV background (sky brighter than the
+ground, from each pixel's elevation) with read and shot noise, and saturate to
+8 bits. Lines of sight are tested against MAV hubs, obstacles and the ground.
+
+Frames are ``(height, width)`` uint8. Units: metres, seconds; intensities in
+digital numbers (DN). Deterministic for a given seed. The geometry of a batch of
+frames is computed in one vectorised pass (``render_batch``), which is what makes
+the renderer fast enough for closed loops; ``render`` is a batch of one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import erf
+
+from synth_data import occlusion
+from synth_data.core import Frame, LedTruth
+from synth_data.scene import Scene
+from uvdar.camera import MountedCamera
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Photometry of the UV camera and its LEDs (defaults: mvBlueFOX behind a UV filter)."""
+
+    exposure: float = 1e-3  # s
+    led_flux: float = 7.0e4  # DN collected from an on-axis LED at 1 m per ms of exposure
+    emission_exponent: float = 1.0  # m of the cone max(0, cos a)^m (uvdar_core simulation: 1)
+    psf_sigma: float = 0.7  # px, core of the point-spread function
+    halo_sigma: float = 3.0  # px, blooming halo
+    halo_fraction: float = 0.02  # of the flux in the halo
+    sky_level: float = 14.0  # DN per ms, sky above the horizon
+    ground_level: float = 5.0  # DN per ms, below it
+    horizon_softness: float = 0.08  # sine of elevation over which sky turns to ground
+    read_noise: float = 1.5  # DN
+    gain: float = 0.5  # DN per electron: shot-noise variance = gain x signal
+    subsamples: int = 4  # instants per exposure for motion blur and blink edges
+
+    def __post_init__(self) -> None:
+        for name in ("exposure", "led_flux", "psf_sigma", "halo_sigma", "horizon_softness"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"SensorParams.{name} must be positive, got {getattr(self, name)}")
+        for name in ("emission_exponent", "sky_level", "ground_level", "read_noise", "gain"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SensorParams.{name} must be non-negative")
+        if not 0 <= self.halo_fraction < 1:
+            raise ValueError("SensorParams.halo_fraction must be in [0, 1)")
+        if self.subsamples < 1:
+            raise ValueError("SensorParams.subsamples must be at least 1")
+
+    @property
+    def exposure_ms(self) -> float:
+        return self.exposure * 1e3
+
+
+@dataclass(frozen=True, eq=False)
+class Sources:
+    """Point light sources in ``f`` frames, sampled at ``s`` instants of each exposure."""
+
+    uv: Vec  # (f, n, s, 2) px, NaN where not imaged
+    flux: Vec  # (f, n, s) DN collected per instant (already divided by s)
+
+
+def camera_pose(scene: Scene, cam: MountedCamera, t: Vec) -> tuple[Vec, Vec]:
+    """World rotation ``(T,3,3)`` (camera axes as columns) and centre ``(T,3)`` of a rig camera."""
+    p, R = scene.observer.pose(t)
+    return R @ cam.R_body_cam, p + R @ cam.t_body_cam
+
+
+def line_of_sight(scene: Scene, origins: Vec, ends: Vec) -> NDArray[np.bool_]:
+    """Per segment ``(n,)``: is the line from ``origins`` to ``ends`` clear of obstacles and ground?"""
+    blocked = occlusion.blocked_by_ground(origins, ends, scene.ground_z)
+    blocked |= occlusion.blocked_by_cylinders(origins, ends, scene.obstacles.cylinders)
+    blocked |= occlusion.blocked_by_boxes(origins, ends, scene.obstacles.boxes)
+    return ~blocked
+
+
+def _pixel_gaussian(centre: Vec, start: NDArray[np.int64], size: int, sigma: float) -> Vec:
+    """Pixel-integrated 1D Gaussian ``(..., size)`` of unit mass centred at ``centre`` (...)."""
+    edges = start[..., None] + np.arange(size + 1) - 0.5 - centre[..., None]
+    cdf = erf(edges / (np.sqrt(2.0) * sigma))
+    return 0.5 * (cdf[..., 1:] - cdf[..., :-1])
+
+
+class AnalyticRenderer:
+    """Renders a scene into the frames of one rig camera, fast enough for closed loops."""
+
+    name = "analytic"
+
+    def __init__(self, scene: Scene, camera: MountedCamera, sensor: SensorParams | None = None,
+                 seed: int | np.random.Generator = 0, bg_grid: int = 8) -> None:
+        self.scene = scene
+        self.camera = camera
+        self.sensor = sensor or SensorParams()
+        self.rng = np.random.default_rng(seed)
+        model = camera.model
+        self.height, self.width = model.height, model.width
+        hw = self.height * self.width
+        # Unit normal noise x 32 in int16; each frame reads a random contiguous window of it.
+        self._noise = np.clip(self.rng.standard_normal(2 * hw) * 32.0, -32000, 32000).astype(np.int16)
+        gu = np.linspace(0, self.width - 1, int(np.ceil(self.width / bg_grid)) + 1)
+        gv = np.linspace(0, self.height - 1, int(np.ceil(self.height / bg_grid)) + 1)
+        uu, vv = np.meshgrid(gu, gv)
+        rays = model.unproject(np.column_stack([uu.ravel(), vv.ravel()]))
+        self._bg_rays = np.nan_to_num(rays).reshape(len(gv), len(gu), 3)
+        self._bg_key: tuple | None = None
+        self._bg256 = np.zeros((self.height, self.width), np.int16)
+        self._sigma16 = np.zeros((self.height, self.width), np.int16)
+        owner, led = scene.led_table()
+        self._led = led
+        self._target_id = np.array([t.target for t in scene.targets], dtype=np.int64)[owner]
+
+    # --- background ------------------------------------------------------------------
+
+    def _background(self, up_cam: Vec) -> None:
+        """Cache the background and noise sigma for the world's up direction in the camera."""
+        key = tuple(np.round(up_cam, 3))
+        if key == self._bg_key:
+            return
+        s = self.sensor
+        sin_el = self._bg_rays @ up_cam
+        sky = 0.5 * (1.0 + np.tanh(sin_el / s.horizon_softness))
+        level = (s.ground_level + (s.sky_level - s.ground_level) * sky) * s.exposure_ms
+        full = cv2.resize(level.astype(np.float32), (self.width, self.height),
+                          interpolation=cv2.INTER_LINEAR)
+        sigma = np.sqrt(s.read_noise**2 + s.gain * full)
+        self._bg256 = np.round(full * 256.0 + 128.0).astype(np.int16)  # +128: round, not floor
+        self._sigma16 = np.round(sigma * 8.0).astype(np.int16)  # x8: noise x32 / 256
+        self._bg_key = key
+
+    # --- sources ---------------------------------------------------------------------
+
+    def exposure_times(self, t: ArrayLike) -> Vec:
+        """Per frame ``(f, 1+s)``: mid-exposure ``t`` then the sensor's ``s`` sub-sample instants."""
+        tt = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        n_sub = self.sensor.subsamples
+        offsets = np.concatenate([[0.0], ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * self.sensor.exposure])
+        return tt[:, None] + offsets[None, :]
+
+    def led_sources(self, times: Vec, R_wc: Vec, c_w: Vec) -> tuple[Sources, list[LedTruth]]:
+        """The scene's LEDs as light sources in ``f`` frames, and each frame's truth.
+
+        ``times`` ``(f, 1+s)`` from ``exposure_times``; ``R_wc`` ``(f, 1+s, 3, 3)`` and ``c_w``
+        ``(f, 1+s, 3)`` the camera poses then.
+        """
+        s = self.sensor
+        n_f, n_t = times.shape
+        pos, axes, on, centres = self.scene.leds_world(times.ravel())
+        n = pos.shape[1]
+        pos = pos.reshape(n_f, n_t, n, 3)
+        axes = axes.reshape(n_f, n_t, n, 3)
+        on = on.reshape(n_f, n_t, n)
+        rel = pos - c_w[:, :, None, :]
+        xyz = np.einsum("ftji,ftnj->ftni", R_wc, rel)  # R_wc^T rel
+        dist = np.linalg.norm(rel, axis=3)
+        cos_a = -np.einsum("ftni,ftni->ftn", axes, rel) / np.maximum(dist, 1e-9)
+        uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, n_t, n, 2)
+        # Occluders do not move noticeably within one exposure: test at mid-exposure only.
+        origins = np.repeat(c_w[:, 0], n, axis=0)
+        ends = pos[:, 0].reshape(-1, 3)
+        hubs = np.repeat(centres.reshape(n_f, n_t, -1, 3)[:, 0], n, axis=0)
+        clear = line_of_sight(self.scene, origins, ends)
+        clear &= ~occlusion.blocked_by_spheres(origins, ends, hubs, self.scene.hub_radius)
+        clear = clear.reshape(n_f, 1, n)
+        facing = cos_a > 0
+        seen = np.isfinite(uv[..., 0]) & facing & clear
+        cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
+        flux = (s.led_flux * s.exposure_ms / s.subsamples) * cone / np.maximum(dist, 1e-3) ** 2
+        flux = np.where(seen & on, flux, 0.0)
+        truths = [
+            LedTruth(target=self._target_id, led=self._led, xyz=xyz[k, 0], uv=uv[k, 0], on=on[k, 0],
+                     visible=seen[k, 0], code=self.scene.code_of(times[k, 0]))
+            for k in range(n_f)
+        ]
+        sources = Sources(uv=np.swapaxes(uv[:, 1:], 1, 2), flux=np.swapaxes(flux[:, 1:], 1, 2))
+        return sources, truths
+
+    def distractor_sources(self, R_wc: Vec, c_w: Vec) -> list[tuple[Sources, float]]:
+        """The sun and glints as (sources, PSF sigma in px) groups for camera poses ``(f,..)``."""
+        d = self.scene.distractors
+        s = self.sensor
+        n_f = len(R_wc)
+        groups = []
+        if len(d.glints):
+            k = len(d.glints)
+            rel = d.glints[None, :, :3] - c_w[:, None, :]  # (f,k,3)
+            xyz = np.einsum("fji,fkj->fki", R_wc, rel)
+            uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, k, 2)
+            clear = line_of_sight(self.scene, np.repeat(c_w, k, axis=0),
+                                  np.tile(d.glints[:, :3], (n_f, 1))).reshape(n_f, k)
+            flux = d.glints[None, :, 3] * s.exposure_ms / np.maximum(np.sum(rel**2, axis=2), 1e-6)
+            flux = np.where(clear & np.isfinite(uv[..., 0]), flux, 0.0)
+            groups.append((Sources(uv[:, :, None, :], flux[:, :, None]), s.psf_sigma * 1.5))
+        if d.sun_direction is not None:
+            sun = np.einsum("fji,j->fi", R_wc, np.asarray(d.sun_direction, float)) * 1e4
+            uv = self.camera.model.project(sun)
+            flux = np.full(n_f, d.sun_flux * s.exposure_ms) * np.isfinite(uv[:, 0])
+            groups.append((Sources(uv[:, None, None, :], flux[:, None, None]), d.sun_radius_px / 2.0))
+        return groups
+
+    # --- drawing ---------------------------------------------------------------------
+
+    def _splat(self, images: NDArray[np.uint8], src: Sources, sigma: float, halo: bool) -> None:
+        """Add the sources' PSFs (and shot noise) into the ``(f,h,w)`` images in place."""
+        total = src.flux.sum(axis=2)  # (f,n)
+        frame_of, which = np.nonzero(total > 0.5)
+        if len(which) == 0:
+            return
+        uv = np.nan_to_num(src.uv[frame_of, which])  # (k,s,2)
+        flux = src.flux[frame_of, which]  # (k,s)
+        s = self.sensor
+        use_halo = halo and s.halo_fraction > 0
+        reach_sigma = s.halo_sigma if use_halo else sigma
+        reach_flux = total.max() * (s.halo_fraction if use_halo else 1.0)
+        # Patch radius: where the widest component falls below 0.25 DN, at most 4 sigma + 2.
+        level = max(reach_flux / (2 * np.pi * reach_sigma**2) / 0.25, 1.0)
+        radius = int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
+                         np.ceil(4 * reach_sigma) + 2))
+        size = 2 * radius + 1
+        centre = (flux[..., None] * uv).sum(axis=1) / flux.sum(axis=1)[:, None]
+        origin = np.round(centre).astype(np.int64) - radius  # (k,2): column, row
+        o_s = np.broadcast_to(origin[:, None, :], uv.shape)
+        # patch[k] = sum_s flux[k,s] gy[k,s]^T gx[k,s] (separable PSF), core and halo
+        # stacked along s so that one batched matrix product does it.
+        gx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, sigma)  # (k,s,size)
+        gy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, sigma)
+        wy = gy * (flux * (1.0 - s.halo_fraction) if use_halo else flux)[..., None]
+        if use_halo:
+            hx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, s.halo_sigma)
+            hy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, s.halo_sigma)
+            wy = np.concatenate([wy, hy * (flux * s.halo_fraction)[..., None]], axis=1)
+            gx = np.concatenate([gx, hx], axis=1)
+        patch = np.matmul(np.swapaxes(wy, 1, 2), gx)  # (k,size,size): rows, columns
+        rows = origin[:, 1, None, None] + np.arange(size)[None, :, None]
+        cols = origin[:, 0, None, None] + np.arange(size)[None, None, :]
+        rows, cols = np.broadcast_arrays(rows, cols)
+        inside = (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
+        signal = patch[inside]
+        signal = signal + np.sqrt(s.gain * signal) * self.rng.standard_normal(signal.shape)
+        frames = np.broadcast_to(frame_of[:, None, None], rows.shape)[inside]
+        idx = (frames * self.height + rows[inside]) * self.width + cols[inside]
+        uniq, inv = np.unique(idx, return_inverse=True)
+        add = np.bincount(inv, weights=signal)
+        flat = images.reshape(-1)
+        flat[uniq] = np.clip(flat[uniq] + np.round(add), 0, 255).astype(np.uint8)
+
+    def render_batch(self, t: ArrayLike) -> list[Frame]:
+        """Frames whose exposures are centred at the times ``t`` ``(f,)`` (s)."""
+        times = self.exposure_times(t)
+        n_f, n_t = times.shape
+        R_wc, c_w = camera_pose(self.scene, self.camera, times.ravel())
+        R_wc, c_w = R_wc.reshape(n_f, n_t, 3, 3), c_w.reshape(n_f, n_t, 3)
+        images = np.empty((n_f, self.height, self.width), np.uint8)
+        hw = self.height * self.width
+        offsets = self.rng.integers(0, hw, n_f)
+        work = np.empty((self.height, self.width), np.int16)
+        for k in range(n_f):
+            self._background(R_wc[k, 0].T @ np.array([0.0, 0.0, 1.0]))
+            noise = self._noise[offsets[k]:offsets[k] + hw].reshape(self.height, self.width)
+            # (32 N)(8 sigma) + 256 bg, then / 256 and saturate: fixed point in int16.
+            np.multiply(noise, self._sigma16, out=work)
+            np.add(work, self._bg256, out=work)
+            np.right_shift(work, 8, out=work)
+            np.clip(work, 0, 255, out=work)
+            images[k] = work
+        sources, truths = self.led_sources(times, R_wc, c_w)
+        self._splat(images, sources, self.sensor.psf_sigma, halo=True)
+        for group, sigma in self.distractor_sources(R_wc[:, 0], c_w[:, 0]):
+            self._splat(images, group, sigma, halo=False)
+        return [Frame(image=images[k], truth=truths[k], t=float(times[k, 0]), camera=self.camera.name)
+                for k in range(n_f)]
+
+    def render(self, t: float) -> Frame:
+        """The frame whose exposure is centred at ``t`` (s)."""
+        return self.render_batch([t])[0]

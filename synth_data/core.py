@@ -1,0 +1,47 @@
+"""Core types shared by the renderers: per-frame LED truth, frames, the Renderer protocol."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class LedTruth:
+    """Ground truth of every LED in one frame: one row per LED of the scene."""
+
+    target: NDArray[np.int64]  # (n,) code-book target of the LED's MAV
+    led: NDArray[np.int64]  # (n,) index in its layout
+    xyz: Vec  # (n,3) m, camera frame, at mid-exposure
+    uv: Vec  # (n,2) px at mid-exposure; NaN where not imaged
+    on: NDArray[np.bool_]  # (n,) lit at mid-exposure
+    visible: NDArray[np.bool_]  # (n,) in the image, facing the camera and not occluded
+    code: NDArray[np.int64]  # (n,) code index the LED shows
+
+    def __len__(self) -> int:
+        return len(self.target)
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One rendered camera frame and its truth."""
+
+    image: NDArray[np.uint8]  # (height, width)
+    truth: LedTruth
+    t: float  # s, mid-exposure
+    camera: str
+
+
+class Renderer(Protocol):
+    """Renders the frames of one rig camera of a scene."""
+
+    name: str
+
+    def render(self, t: float) -> Frame:
+        """The frame whose exposure is centred at ``t`` (s)."""
+        ...
