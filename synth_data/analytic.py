@@ -182,7 +182,8 @@ class AnalyticRenderer:
         flux = np.where(seen & on, flux, 0.0)
         truths = [
             LedTruth(target=self._target_id, led=self._led, xyz=xyz[k, 0], uv=uv[k, 0], on=on[k, 0],
-                     visible=seen[k, 0], code=self.scene.code_of(times[k, 0]))
+                     visible=seen[k, 0], code=self.scene.code_of(times[k, 0]),
+                     flux=flux[k, 1:].sum(axis=0))
             for k in range(n_f)
         ]
         sources = Sources(uv=np.swapaxes(uv[:, 1:], 1, 2), flux=np.swapaxes(flux[:, 1:], 1, 2))
@@ -227,10 +228,11 @@ class AnalyticRenderer:
         reach_flux = total.max() * (s.halo_fraction if use_halo else 1.0)
         # Patch radius: where the widest component falls below 0.25 DN, at most 4 sigma + 2.
         level = max(reach_flux / (2 * np.pi * reach_sigma**2) / 0.25, 1.0)
-        radius = int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
-                         np.ceil(4 * reach_sigma) + 2))
-        size = 2 * radius + 1
         centre = (flux[..., None] * uv).sum(axis=1) / flux.sum(axis=1)[:, None]
+        streak = np.abs(uv - centre[:, None, :]).max()  # motion within the exposure, px
+        radius = int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
+                         np.ceil(4 * reach_sigma) + 2) + np.ceil(min(streak, 64.0)))
+        size = 2 * radius + 1
         origin = np.round(centre).astype(np.int64) - radius  # (k,2): column, row
         o_s = np.broadcast_to(origin[:, None, :], uv.shape)
         # patch[k] = sum_s flux[k,s] gy[k,s]^T gx[k,s] (separable PSF), core and halo

@@ -22,6 +22,7 @@ class LedTruth:
     on: NDArray[np.bool_]  # (n,) lit at mid-exposure
     visible: NDArray[np.bool_]  # (n,) in the image, facing the camera and not occluded
     code: NDArray[np.int64]  # (n,) code index the LED shows
+    flux: Vec  # (n,) DN the LED deposits over the exposure (before noise and saturation)
 
     def __len__(self) -> int:
         return len(self.target)

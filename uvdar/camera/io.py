@@ -51,7 +51,8 @@ def _numbers(line: str) -> list[float]:
 
 def _load_ocam(text: str, name: str) -> OCamCamera:
     """OCamCalib's calib_results.txt: five numeric lines after their '#' headers."""
-    rows = [_numbers(line) for line in text.splitlines() if line.strip() and not line.startswith("#")]
+    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
+    rows = [_numbers(line) for line in lines]
     if len(rows) < 5:
         raise ValueError(f"OCamCalib file needs 5 data lines (pol, invpol, centre, affine, size), got {len(rows)}")
     pol_line, inv_line, centre, affine, size = rows[:5]

@@ -1,0 +1,97 @@
+"""The ``uvdar-escape`` command: one entry point, one thin function per subcommand.
+
+Errors in inputs (files, flags, configs) end the command with exit status 2 and
+one line on stderr that names the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def _render_uv(args: argparse.Namespace) -> int:
+    from synth_data.io import render_dataset
+    from synth_data.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    summary = render_dataset(scenario, args.out, seed=args.seed, fmt=args.format,
+                             progress=not args.quiet)
+    names = ", ".join(p.name for p in summary.files)
+    print(f"rendered {summary.frames} frames x {len(summary.cameras)} cameras into "
+          f"{summary.out_dir}: {names}")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from sim.demo import run_demo
+
+    result = run_demo(Path(args.out), progress=not args.quiet)
+    for line in result.lines:
+        print(line)
+    return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from synth_data.scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        sc = load_scenario(name)
+        print(f"{name:16s} {sc.duration:5.1f} s  {len(sc.scene.targets)} target(s)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``uvdar-escape`` and its subcommands."""
+    parser = _Parser(prog="uvdar-escape",
+                     description="UVDAR swarm perception and escape behaviour toolkit")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("render-uv", help="render synthetic UV camera frames of a scenario",
+                       description="Render lossless UV camera frames and truth.csv for a scenario.")
+    p.add_argument("--scenario", required=True, help="built-in scenario name or YAML file")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--seed", type=int, default=None, help="noise seed (default: the scenario's)")
+    p.add_argument("--format", choices=["mkv", "png"], default="mkv",
+                   help="FFV1 video per camera (default) or a PNG folder per camera")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_render_uv)
+
+    p = sub.add_parser("scenarios", help="list the built-in rendering scenarios",
+                       description="List the built-in rendering scenarios.")
+    p.set_defaults(func=_scenarios)
+
+    p = sub.add_parser("demo", help="the main job on its embedded defaults",
+                       description="Render the default scene (hover-3) with both UV cameras and "
+                                   "write frames, truth and a preview image.")
+    p.add_argument("--out", default="uvdar-escape-demo", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``uvdar-escape`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ValueError as exc:
+        sys.stderr.write(f"uvdar-escape {args.command}: error: {exc}\n")
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
