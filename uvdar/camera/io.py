@@ -54,7 +54,8 @@ def _load_ocam(text: str, name: str) -> OCamCamera:
     lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
     rows = [_numbers(line) for line in lines]
     if len(rows) < 5:
-        raise ValueError(f"OCamCalib file needs 5 data lines (pol, invpol, centre, affine, size), got {len(rows)}")
+        raise ValueError("OCamCalib file needs 5 data lines (pol, invpol, centre, affine, size), "
+                         f"got {len(rows)}")
     pol_line, inv_line, centre, affine, size = rows[:5]
 
     def counted(values: list[float], what: str) -> np.ndarray:
