@@ -74,6 +74,19 @@ class Sources:
     flux: Vec  # (f, n, s) DN collected per instant (already divided by s)
 
 
+@dataclass(frozen=True, eq=False)
+class LedGeometry:
+    """The scene's ``n`` LEDs in ``f`` frames at ``t = 1+s`` instants (mid-exposure first)."""
+
+    pos: Vec  # (f,t,n,3) m, world
+    xyz: Vec  # (f,t,n,3) m, camera frame
+    uv: Vec  # (f,t,n,2) px, NaN where not imaged
+    on: NDArray[np.bool_]  # (f,t,n)
+    facing: NDArray[np.bool_]  # (f,t,n) the emission cone faces the camera
+    flux: Vec  # (f,t,n) DN per sub-sample instant if nothing occludes (slot 0 is mid-exposure)
+    centres: Vec  # (f,t,m,3) m, the targets' hubs
+
+
 def camera_pose(scene: Scene, cam: MountedCamera, t: Vec) -> tuple[Vec, Vec]:
     """World rotation ``(T,3,3)`` (camera axes as columns) and centre ``(T,3)`` of a rig camera."""
     p, R = scene.observer.pose(t)
@@ -109,16 +122,17 @@ class AnalyticRenderer:
         model = camera.model
         self.height, self.width = model.height, model.width
         hw = self.height * self.width
-        # Unit normal noise x 32 in int16; each frame reads a random contiguous window of it.
-        self._noise = np.clip(self.rng.standard_normal(2 * hw) * 32.0, -32000, 32000).astype(np.int16)
+        # Unit normal noise x 16 in int16; each frame reads a random contiguous window of it.
+        self._noise = np.round(np.clip(self.rng.standard_normal(2 * hw), -8, 8) * 16.0).astype(np.int16)
         gu = np.linspace(0, self.width - 1, int(np.ceil(self.width / bg_grid)) + 1)
         gv = np.linspace(0, self.height - 1, int(np.ceil(self.height / bg_grid)) + 1)
         uu, vv = np.meshgrid(gu, gv)
         rays = model.unproject(np.column_stack([uu.ravel(), vv.ravel()]))
         self._bg_rays = np.nan_to_num(rays).reshape(len(gv), len(gu), 3)
         self._bg_key: tuple | None = None
-        self._bg256 = np.zeros((self.height, self.width), np.int16)
-        self._sigma16 = np.zeros((self.height, self.width), np.int16)
+        self._bg64 = np.zeros((self.height, self.width), np.int16)
+        self._sigma4 = np.zeros((self.height, self.width), np.int16)
+        self._sun: NDArray[np.uint8] | None = None
         owner, led = scene.led_table()
         self._led = led
         self._target_id = np.array([t.target for t in scene.targets], dtype=np.int64)[owner]
@@ -134,12 +148,31 @@ class AnalyticRenderer:
         sin_el = self._bg_rays @ up_cam
         sky = 0.5 * (1.0 + np.tanh(sin_el / s.horizon_softness))
         level = (s.ground_level + (s.sky_level - s.ground_level) * sky) * s.exposure_ms
-        full = cv2.resize(level.astype(np.float32), (self.width, self.height),
-                          interpolation=cv2.INTER_LINEAR)
-        sigma = np.sqrt(s.read_noise**2 + s.gain * full)
-        self._bg256 = np.round(full * 256.0 + 128.0).astype(np.int16)  # +128: round, not floor
-        self._sigma16 = np.round(sigma * 8.0).astype(np.int16)  # x8: noise x32 / 256
+        self.set_background(cv2.resize(level.astype(np.float32), (self.width, self.height),
+                                       interpolation=cv2.INTER_LINEAR))
         self._bg_key = key
+
+    def set_background(self, level: NDArray[np.float32]) -> None:
+        """Use ``level`` ``(h,w)`` (DN over the exposure) as the background of the next frames."""
+        s = self.sensor
+        # Fixed point in int16, 1/64 DN: (16 N)(4 sigma) + 64 bg + 32 (to round), >> 6.
+        # Levels above 400 DN saturate anyway and are clamped there to stay in int16.
+        level = np.minimum(level, 400.0)
+        sigma = np.minimum(np.sqrt(s.read_noise**2 + s.gain * level), 24.0)
+        self._bg64 = np.round(level * 64.0 + 32.0).astype(np.int16)
+        self._sigma4 = np.round(sigma * 4.0).astype(np.int16)
+        self._bg_key = None
+
+    def _noisy_background(self, out: NDArray[np.uint8], work: NDArray[np.int16]) -> None:
+        """Write background plus read and shot noise into ``out`` ``(h,w)``."""
+        hw = self.height * self.width
+        off = int(self.rng.integers(0, hw))
+        noise = self._noise[off:off + hw].reshape(self.height, self.width)
+        np.multiply(noise, self._sigma4, out=work)
+        np.add(work, self._bg64, out=work)
+        np.right_shift(work, 6, out=work)
+        np.clip(work, 0, 255, out=work)
+        out[...] = work
 
     # --- sources ---------------------------------------------------------------------
 
@@ -150,8 +183,8 @@ class AnalyticRenderer:
         offsets = np.concatenate([[0.0], ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * self.sensor.exposure])
         return tt[:, None] + offsets[None, :]
 
-    def led_sources(self, times: Vec, R_wc: Vec, c_w: Vec) -> tuple[Sources, list[LedTruth]]:
-        """The scene's LEDs as light sources in ``f`` frames, and each frame's truth.
+    def led_geometry(self, times: Vec, R_wc: Vec, c_w: Vec) -> LedGeometry:
+        """Where the scene's LEDs are and what they would deposit, ignoring occlusion.
 
         ``times`` ``(f, 1+s)`` from ``exposure_times``; ``R_wc`` ``(f, 1+s, 3, 3)`` and ``c_w``
         ``(f, 1+s, 3)`` the camera poses then.
@@ -168,49 +201,81 @@ class AnalyticRenderer:
         dist = np.linalg.norm(rel, axis=3)
         cos_a = -np.einsum("ftni,ftni->ftn", axes, rel) / np.maximum(dist, 1e-9)
         uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, n_t, n, 2)
-        # Occluders do not move noticeably within one exposure: test at mid-exposure only.
-        origins = np.repeat(c_w[:, 0], n, axis=0)
-        ends = pos[:, 0].reshape(-1, 3)
-        hubs = np.repeat(centres.reshape(n_f, n_t, -1, 3)[:, 0], n, axis=0)
-        clear = line_of_sight(self.scene, origins, ends)
-        clear &= ~occlusion.blocked_by_spheres(origins, ends, hubs, self.scene.hub_radius)
-        clear = clear.reshape(n_f, 1, n)
         facing = cos_a > 0
-        seen = np.isfinite(uv[..., 0]) & facing & clear
         cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
         flux = (s.led_flux * s.exposure_ms / s.subsamples) * cone / np.maximum(dist, 1e-3) ** 2
-        flux = np.where(seen & on, flux, 0.0)
-        truths = [
-            LedTruth(target=self._target_id, led=self._led, xyz=xyz[k, 0], uv=uv[k, 0], on=on[k, 0],
-                     visible=seen[k, 0], code=self.scene.code_of(times[k, 0]),
-                     flux=flux[k, 1:].sum(axis=0))
-            for k in range(n_f)
-        ]
-        sources = Sources(uv=np.swapaxes(uv[:, 1:], 1, 2), flux=np.swapaxes(flux[:, 1:], 1, 2))
-        return sources, truths
+        flux = np.where(on & facing & np.isfinite(uv[..., 0]), flux, 0.0)
+        return LedGeometry(pos=pos, xyz=xyz, uv=uv, on=on, facing=facing, flux=flux,
+                           centres=centres.reshape(n_f, n_t, -1, 3))
 
-    def distractor_sources(self, R_wc: Vec, c_w: Vec) -> list[tuple[Sources, float]]:
-        """The sun and glints as (sources, PSF sigma in px) groups for camera poses ``(f,..)``."""
+    def led_truths(self, times: Vec, geo: LedGeometry, visible: NDArray[np.bool_]) -> list[LedTruth]:
+        """Per frame truth from the geometry and a ``(f, n)`` visibility."""
+        return [
+            LedTruth(target=self._target_id, led=self._led, xyz=geo.xyz[k, 0], uv=geo.uv[k, 0],
+                     on=geo.on[k, 0], visible=visible[k], code=self.scene.code_of(times[k, 0]),
+                     flux=geo.flux[k, 1:].sum(axis=0) * visible[k])
+            for k in range(len(times))
+        ]
+
+    def led_sources(self, times: Vec, R_wc: Vec, c_w: Vec) -> tuple[Sources, list[LedTruth]]:
+        """The scene's LEDs as light sources in ``f`` frames, and each frame's truth."""
+        geo = self.led_geometry(times, R_wc, c_w)
+        n_f, _, n = geo.flux.shape
+        # Occluders do not move noticeably within one exposure: test at mid-exposure only.
+        origins = np.repeat(c_w[:, 0], n, axis=0)
+        ends = geo.pos[:, 0].reshape(-1, 3)
+        hubs = np.repeat(geo.centres[:, 0], n, axis=0)
+        clear = line_of_sight(self.scene, origins, ends)
+        clear &= ~occlusion.blocked_by_spheres(origins, ends, hubs, self.scene.hub_radius)
+        clear = clear.reshape(n_f, n)
+        visible = clear & geo.facing[:, 0] & np.isfinite(geo.uv[:, 0, :, 0])
+        flux = geo.flux * clear[:, None, :]
+        sources = Sources(uv=np.swapaxes(geo.uv[:, 1:], 1, 2), flux=np.swapaxes(flux[:, 1:], 1, 2))
+        return sources, self.led_truths(times, geo, visible)
+
+    def glint_sources(self, R_wc: Vec, c_w: Vec) -> Sources:
+        """Static glints (reflections) as sources ``(f,k,1)`` for camera poses ``(f,3,3)``, ``(f,3)``."""
         d = self.scene.distractors
-        s = self.sensor
-        n_f = len(R_wc)
-        groups = []
-        if len(d.glints):
-            k = len(d.glints)
-            rel = d.glints[None, :, :3] - c_w[:, None, :]  # (f,k,3)
-            xyz = np.einsum("fji,fkj->fki", R_wc, rel)
-            uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, k, 2)
-            clear = line_of_sight(self.scene, np.repeat(c_w, k, axis=0),
-                                  np.tile(d.glints[:, :3], (n_f, 1))).reshape(n_f, k)
-            flux = d.glints[None, :, 3] * s.exposure_ms / np.maximum(np.sum(rel**2, axis=2), 1e-6)
-            flux = np.where(clear & np.isfinite(uv[..., 0]), flux, 0.0)
-            groups.append((Sources(uv[:, :, None, :], flux[:, :, None]), s.psf_sigma * 1.5))
-        if d.sun_direction is not None:
-            sun = np.einsum("fji,j->fi", R_wc, np.asarray(d.sun_direction, float)) * 1e4
-            uv = self.camera.model.project(sun)
-            flux = np.full(n_f, d.sun_flux * s.exposure_ms) * np.isfinite(uv[:, 0])
-            groups.append((Sources(uv[:, None, None, :], flux[:, None, None]), d.sun_radius_px / 2.0))
-        return groups
+        n_f, k = len(R_wc), len(d.glints)
+        rel = d.glints[None, :, :3] - c_w[:, None, :]  # (f,k,3)
+        xyz = np.einsum("fji,fkj->fki", R_wc, rel)
+        uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, k, 2)
+        clear = line_of_sight(self.scene, np.repeat(c_w, k, axis=0),
+                              np.tile(d.glints[:, :3], (n_f, 1))).reshape(n_f, k)
+        flux = d.glints[None, :, 3] * self.sensor.exposure_ms / np.maximum(np.sum(rel**2, axis=2), 1e-6)
+        flux = np.where(clear & np.isfinite(uv[..., 0]), flux, 0.0)
+        return Sources(uv[:, :, None, :], flux[:, :, None])
+
+    def sun_pixels(self, R_wc: Vec) -> Vec:
+        """Pixel ``(f,2)`` of the sun's centre for camera rotations ``(f,3,3)``; NaN out of view."""
+        sun = np.einsum("fji,j->fi", R_wc, np.asarray(self.scene.distractors.sun_direction, float))
+        return self.camera.model.project(sun * 1e4)
+
+    def _sun_sprite(self) -> NDArray[np.uint8]:
+        """The sun's disc through the PSF, in DN (saturated inside), drawn once and reused."""
+        if self._sun is None:
+            d = self.scene.distractors
+            sigma = d.sun_radius_px / 2.0
+            r = int(np.ceil(4 * sigma)) + 2
+            g = _pixel_gaussian(np.zeros(1), np.array([-r]), 2 * r + 1, sigma)[0]
+            sprite = np.outer(g, g) * d.sun_flux * self.sensor.exposure_ms
+            self._sun = np.clip(np.round(sprite), 0, 255).astype(np.uint8)
+        return self._sun
+
+    def _draw_sun(self, image: NDArray[np.uint8], uv: Vec) -> None:
+        """Saturating add of the sun sprite centred at ``uv`` (its shot noise is not modelled:
+        the disc saturates)."""
+        if not np.isfinite(uv).all():
+            return
+        sprite = self._sun_sprite()
+        r = sprite.shape[0] // 2
+        c, v = int(round(uv[0])), int(round(uv[1]))
+        r0, r1 = max(v - r, 0), min(v + r + 1, self.height)
+        c0, c1 = max(c - r, 0), min(c + r + 1, self.width)
+        if r0 >= r1 or c0 >= c1:
+            return
+        roi = image[r0:r1, c0:c1]
+        cv2.add(roi, sprite[r0 - v + r:r1 - v + r, c0 - c + r:c1 - c + r], dst=roi)
 
     # --- drawing ---------------------------------------------------------------------
 
@@ -246,14 +311,14 @@ class AnalyticRenderer:
             wy = np.concatenate([wy, hy * (flux * s.halo_fraction)[..., None]], axis=1)
             gx = np.concatenate([gx, hx], axis=1)
         patch = np.matmul(np.swapaxes(wy, 1, 2), gx)  # (k,size,size): rows, columns
-        rows = origin[:, 1, None, None] + np.arange(size)[None, :, None]
-        cols = origin[:, 0, None, None] + np.arange(size)[None, None, :]
-        rows, cols = np.broadcast_arrays(rows, cols)
+        # Only pixels that receive at least a quarter DN are worth drawing.
+        kk, rr, cc = np.nonzero(patch > 0.25)
+        rows = origin[kk, 1] + rr
+        cols = origin[kk, 0] + cc
         inside = (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
-        signal = patch[inside]
+        signal = patch[kk[inside], rr[inside], cc[inside]]
         signal = signal + np.sqrt(s.gain * signal) * self.rng.standard_normal(signal.shape)
-        frames = np.broadcast_to(frame_of[:, None, None], rows.shape)[inside]
-        idx = (frames * self.height + rows[inside]) * self.width + cols[inside]
+        idx = (frame_of[kk[inside]] * self.height + rows[inside]) * self.width + cols[inside]
         uniq, inv = np.unique(idx, return_inverse=True)
         add = np.bincount(inv, weights=signal)
         flat = images.reshape(-1)
@@ -266,22 +331,18 @@ class AnalyticRenderer:
         R_wc, c_w = camera_pose(self.scene, self.camera, times.ravel())
         R_wc, c_w = R_wc.reshape(n_f, n_t, 3, 3), c_w.reshape(n_f, n_t, 3)
         images = np.empty((n_f, self.height, self.width), np.uint8)
-        hw = self.height * self.width
-        offsets = self.rng.integers(0, hw, n_f)
         work = np.empty((self.height, self.width), np.int16)
         for k in range(n_f):
             self._background(R_wc[k, 0].T @ np.array([0.0, 0.0, 1.0]))
-            noise = self._noise[offsets[k]:offsets[k] + hw].reshape(self.height, self.width)
-            # (32 N)(8 sigma) + 256 bg, then / 256 and saturate: fixed point in int16.
-            np.multiply(noise, self._sigma16, out=work)
-            np.add(work, self._bg256, out=work)
-            np.right_shift(work, 8, out=work)
-            np.clip(work, 0, 255, out=work)
-            images[k] = work
+            self._noisy_background(images[k], work)
         sources, truths = self.led_sources(times, R_wc, c_w)
         self._splat(images, sources, self.sensor.psf_sigma, halo=True)
-        for group, sigma in self.distractor_sources(R_wc[:, 0], c_w[:, 0]):
-            self._splat(images, group, sigma, halo=False)
+        if len(self.scene.distractors.glints):
+            self._splat(images, self.glint_sources(R_wc[:, 0], c_w[:, 0]), self.sensor.psf_sigma * 1.5,
+                        halo=False)
+        if self.scene.distractors.sun_direction is not None:
+            for image, uv in zip(images, self.sun_pixels(R_wc[:, 0])):
+                self._draw_sun(image, uv)
         return [Frame(image=images[k], truth=truths[k], t=float(times[k, 0]), camera=self.camera.name)
                 for k in range(n_f)]
 
