@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controller import forces
+from controller.obstacles import nearest_per_cluster
 from controller.params import PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
@@ -243,17 +244,29 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
 
 
+@dataclass(frozen=True)
+class ObstacleClustering:
+    """Cluster laser points into obstacles before (2.25): one beta-agent per obstacle."""
+
+    link: float = 0.5  # m, largest gap inside one obstacle
+    relative_link: float = 0.05  # extra gap per metre of range (scan points spread with range)
+
+
 def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
-                params: SwarmParams) -> ForceBreakdown:
+                params: SwarmParams, clustering: ObstacleClustering | None = None) -> ForceBreakdown:
     """The Total force of a mode: (2.26) Normal, (4.4) Active, (4.7) Passive.
 
-    Only neighbours within r_B count (section 2.1).
+    Only neighbours within r_B count (section 2.1). With ``clustering`` the obstacle
+    points are first reduced to the nearest point of each obstacle (beyond the thesis).
     """
     nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b)]
     zero = np.zeros(3)
     mode_params = params.passive if mode is EscapeMode.PASSIVE else params.normal
     assert mode_params is not None
-    f_o = (forces.obstacle(obs.obstacle_points, obs.own.velocity, params.obstacle)
+    points = obs.obstacle_points
+    if clustering is not None:
+        points = nearest_per_cluster(points, clustering.link, clustering.relative_link)
+    f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle)
            if params.obstacle is not None else zero)
     f_e = zero
     if mode is EscapeMode.ACTIVE and len(predators_world):
@@ -289,14 +302,16 @@ class EscapeController:
     """The decision-making of one MAV: Boids plus escape behaviour, step by step.
 
     Deterministic: the same observations at the same times give the same decisions.
-    With ``params.escape`` None it is Boids alone (the agent stays Normal).
+    With ``params.escape`` None it is Boids alone (the agent stays Normal). The thesis
+    places a beta-agent on every obstacle point; ``clustering`` makes it one per obstacle.
     """
 
     def __init__(self, agent_id: int, params: SwarmParams, communication: bool = False,
-                 t_start: float | None = None) -> None:
+                 t_start: float | None = None, clustering: ObstacleClustering | None = None) -> None:
         self.agent_id = int(agent_id)
         self.params = params
         self.communication = bool(communication)
+        self.clustering = clustering
         self.memory = EscapeMemory()
         self._t_prev = t_start
 
@@ -318,7 +333,7 @@ class EscapeController:
                                                      self.communication)
         else:
             predators_world = np.zeros((0, 3))
-        breakdown = total_force(self.memory.mode, obs, predators_world, self.params)
+        breakdown = total_force(self.memory.mode, obs, predators_world, self.params, self.clustering)
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         p_new, v_new = desired_position(own, breakdown.total, dt)

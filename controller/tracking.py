@@ -21,6 +21,8 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from numpy.typing import ArrayLike, NDArray
 
+from controller.escape import Neighbours
+
 Vec = NDArray[np.float64]
 
 
@@ -108,8 +110,27 @@ class TrackEstimate:
     position_cov: Vec  # (n, 3, 3) m^2
     velocity_cov: Vec  # (n, 3, 3) m^2/s^2
 
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        for name, shape in (("position", (n, 3)), ("velocity", (n, 3)), ("position_cov", (n, 3, 3)),
+                            ("velocity_cov", (n, 3, 3))):
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(f"TrackEstimate.{name} must have shape {shape}")
+
     def __len__(self) -> int:
         return len(self.ids)
+
+    def __getitem__(self, mask: NDArray[np.bool_] | slice) -> TrackEstimate:
+        return TrackEstimate(self.ids[mask], self.position[mask], self.velocity[mask],
+                             self.position_cov[mask], self.velocity_cov[mask])
+
+    def to_neighbours(self, own_position: ArrayLike,
+                      active_code: NDArray[np.bool_] | None = None) -> Neighbours:
+        """The tracks as the controller's ``Neighbours``: positions relative to the agent at
+        ``own_position`` (same frame as the tracks), filtered velocities."""
+        own = np.asarray(own_position, dtype=np.float64).reshape(1, 3)
+        return Neighbours(ids=self.ids, rel_pos=self.position - own, velocity=self.velocity,
+                          active_code=active_code)
 
 
 @dataclass

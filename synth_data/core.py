@@ -24,8 +24,21 @@ class LedTruth:
     code: NDArray[np.int64]  # (n,) code index the LED shows
     flux: Vec  # (n,) DN the LED deposits over the exposure (before noise and saturation)
 
+    def __post_init__(self) -> None:
+        n = len(self.target)
+        shapes = {"led": (n,), "xyz": (n, 3), "uv": (n, 2), "on": (n,), "visible": (n,),
+                  "code": (n,), "flux": (n,)}
+        for name, shape in shapes.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(f"LedTruth.{name} must have shape {shape}, "
+                                 f"got {np.shape(getattr(self, name))}")
+
     def __len__(self) -> int:
         return len(self.target)
+
+    def __getitem__(self, mask: NDArray[np.bool_] | slice) -> LedTruth:
+        return LedTruth(self.target[mask], self.led[mask], self.xyz[mask], self.uv[mask],
+                        self.on[mask], self.visible[mask], self.code[mask], self.flux[mask])
 
 
 @dataclass(frozen=True, eq=False)

@@ -196,3 +196,17 @@ def test_time_going_back_is_an_error():
     step(ctrl, 1.0)
     with pytest.raises(ValueError, match="earlier"):
         step(ctrl, 0.5)
+
+
+def test_obstacle_clustering_counts_each_obstacle_once():
+    from controller.escape import ObstacleClustering
+
+    wall = np.stack([np.full(41, 3.0), np.linspace(-2, 2, 41), np.zeros(41)], axis=1)
+    pole = np.array([[-2.5, 0.0, 0.0]])
+    pts = np.concatenate([wall, pole])
+    per_point = EscapeController(0, STATES).step(HOME, Neighbours.empty(), NONE, pts, [], 0.0)
+    clustered = EscapeController(0, STATES, clustering=ObstacleClustering()).step(
+        HOME, Neighbours.empty(), NONE, pts, [], 0.0)
+    expected = forces.obstacle([[3.0, 0.0, 0.0], [-2.5, 0.0, 0.0]], HOME.velocity, STATES.obstacle)
+    np.testing.assert_allclose(clustered.forces.obstacle, expected, atol=1e-3)
+    assert per_point.forces.obstacle[0] < 0 < clustered.forces.obstacle[0]  # the nearer pole wins

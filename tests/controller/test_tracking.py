@@ -138,3 +138,11 @@ def test_constant_acceleration_model_follows_a_parabola():
 def test_bad_measurements_raise():
     with pytest.raises(ValueError, match="finite"):
         NeighbourTracker().update(0.0, [1], [[np.nan, 0, 0]], R[None])
+
+
+def test_estimates_feed_the_controller_as_neighbours():
+    tracker = NeighbourTracker()
+    tracker.update(0.0, [4, 9], [[10.0, 0, 5], [0, 3.0, 5]], np.stack([R, R]))
+    nb = tracker.estimate(0.0).to_neighbours([1.0, 0.0, 5.0])
+    np.testing.assert_array_equal(nb.ids, [4, 9])
+    np.testing.assert_allclose(nb.rel_pos, [[9.0, 0, 0], [-1.0, 3.0, 0]])
