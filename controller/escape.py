@@ -172,12 +172,17 @@ def velocity_variance(v_now: ArrayLike, v_prev: ArrayLike) -> Vec:
 
 
 def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams) -> bool:
-    """Section 4.4.2: does a neighbour's behaviour reveal a predator?"""
+    """Section 4.4.2: does a neighbour's behaviour reveal a predator?
+
+    The active-mode LED code counts from any MAV the agent sees; the velocity variance
+    delta (4.8) is computed for the neighbours within r_B.
+    """
     esc = params.escape
     assert esc is not None
     if esc.passive_trigger is PassiveTrigger.LED_CODE:
         return bool(np.any(nb.active_code))
-    known = [i for i, nid in enumerate(nb.ids) if int(nid) in memory.previous_velocity]
+    near = forces.neighbourhood(nb.rel_pos, params.r_b)
+    known = [i for i, nid in enumerate(nb.ids) if near[i] and int(nid) in memory.previous_velocity]
     if not known:
         return False
     prev = np.stack([memory.previous_velocity[int(nb.ids[i])] for i in known])

@@ -1,0 +1,311 @@
+"""The escape controller of a whole swarm at once: the same decisions as one
+``EscapeController`` per agent, vectorised over agents for simulations at scale.
+
+Every agent's inputs are padded to a common width with a boolean mask:
+neighbours ``(N,K)``, predators ``(N,Q)``, obstacle points ``(N,P)``, predator
+positions reported by Active messages ``(N,R)``. Frames and units as in
+``controller.escape`` (world-aligned, metres, seconds); neighbour ids are integers.
+``tests/controller/test_swarm.py`` holds the two implementations equal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controller import forces
+from controller.escape import EscapeMode
+from controller.params import PassiveTrigger, SwarmParams
+
+Vec = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+NORMAL, ACTIVE, PASSIVE = 0, 1, 2
+MODES = (EscapeMode.NORMAL, EscapeMode.ACTIVE, EscapeMode.PASSIVE)
+
+
+@dataclass(frozen=True, eq=False)
+class Padded:
+    """Rows of variable length padded to ``(N, K, 3)`` with a ``(N, K)`` mask."""
+
+    values: Vec
+    mask: Mask
+
+    def __post_init__(self) -> None:
+        if self.values.ndim != 3 or self.values.shape[2] != 3 or self.mask.shape != self.values.shape[:2]:
+            raise ValueError(f"Padded needs values (N,K,3) and mask (N,K), got {self.values.shape}, "
+                             f"{self.mask.shape}")
+
+    @staticmethod
+    def empty(n: int) -> Padded:
+        return Padded(np.zeros((n, 0, 3)), np.zeros((n, 0), dtype=bool))
+
+    @staticmethod
+    def from_rows(rows: list[Vec]) -> Padded:
+        """Pad a list of ``(k_i, 3)`` arrays."""
+        width = max((len(r) for r in rows), default=0)
+        values = np.zeros((len(rows), width, 3))
+        mask = np.zeros((len(rows), width), dtype=bool)
+        for i, r in enumerate(rows):
+            values[i, : len(r)] = r
+            mask[i, : len(r)] = True
+        return Padded(values, mask)
+
+
+@dataclass(frozen=True, eq=False)
+class SwarmObservation:
+    """What every agent perceives at one control step."""
+
+    position: Vec  # (N,3) own positions, world
+    velocity: Vec  # (N,3) own velocities
+    nbr_ids: NDArray[np.int64]  # (N,K) observed neighbours' ids (-1 in padding)
+    nbr_rel: Vec  # (N,K,3) their positions relative to the agent
+    nbr_vel: Vec  # (N,K,3) their velocities
+    nbr_active_code: Mask  # (N,K) they show the active-mode LED code
+    predators: Padded  # relative positions of predators the agent detects itself
+    obstacles: Padded  # relative obstacle points
+    reported: Padded  # world positions of predators in Active messages the agent received
+
+    @property
+    def nbr_mask(self) -> Mask:
+        return self.nbr_ids >= 0
+
+
+@dataclass
+class SwarmMemory:
+    """Per-agent memory between control steps (arrays over the N agents)."""
+
+    mode: NDArray[np.int8]
+    t_passive_start: Vec
+    t_last_detection: Vec
+    active_by_message: Mask
+    last_predators: Padded  # world positions last seen within d_E2
+    prev_ids: NDArray[np.int64]  # (N,K') neighbours of the last step
+    prev_vel: Vec  # (N,K',3)
+    t_prev: float | None = None
+
+    @staticmethod
+    def initial(n: int) -> SwarmMemory:
+        return SwarmMemory(
+            mode=np.zeros(n, np.int8), t_passive_start=np.full(n, -np.inf),
+            t_last_detection=np.full(n, -np.inf), active_by_message=np.zeros(n, bool),
+            last_predators=Padded.empty(n), prev_ids=np.full((n, 0), -1, np.int64),
+            prev_vel=np.zeros((n, 0, 3)))
+
+
+@dataclass(frozen=True, eq=False)
+class SwarmDecision:
+    """The result of one control step for every agent."""
+
+    desired_position: Vec  # (N,3)
+    desired_velocity: Vec  # (N,3)
+    mode: NDArray[np.int8]  # (N,) NORMAL / ACTIVE / PASSIVE
+    predators: Padded  # world positions each agent escapes from (empty unless Active)
+    force: dict[str, Vec] = field(default_factory=dict)  # each term (N,3)
+
+    def modes(self) -> list[EscapeMode]:
+        return [MODES[m] for m in self.mode]
+
+
+def _masked_sum(values: Vec, mask: Mask) -> Vec:
+    return np.einsum("nk,nki->ni", mask.astype(np.float64), values)
+
+
+def _units(v: Vec, tol: Vec | float = 0.0) -> tuple[Vec, Vec]:
+    norms = np.linalg.norm(v, axis=-1)
+    tol_arr = np.asarray(tol)
+    has = norms > (tol_arr[..., None] if tol_arr.ndim and tol_arr.ndim < norms.ndim else tol_arr)
+    safe = np.where(has, norms, 1.0)
+    return norms, np.where(has[..., None], v / safe[..., None], 0.0)
+
+
+def _mode_params(params: SwarmParams, mode: NDArray[np.int8]) -> tuple[SimpleNamespace, SimpleNamespace]:
+    """Cohesion and separation parameters per agent, ``(N,1)`` arrays, by mode (Tables 4.1, 4.2)."""
+    passive = (mode == PASSIVE)[:, None]
+
+    def pick(normal_obj, passive_obj):
+        out = {}
+        for name in normal_obj.__dataclass_fields__:
+            a = getattr(normal_obj, name)
+            b = getattr(passive_obj, name) if passive_obj is not None else a
+            out[name] = np.where(passive, b, a)
+        return SimpleNamespace(**out)
+
+    pas = params.passive
+    return (pick(params.normal.cohesion, pas.cohesion if pas else None),
+            pick(params.normal.separation, pas.separation if pas else None))
+
+
+def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delta_th: float) -> Mask:
+    """Per agent: delta (4.8) above delta_TH for a neighbour within r_B seen at the last step too."""
+    n, k = obs.nbr_ids.shape
+    if k == 0 or mem.prev_ids.shape[1] == 0:
+        return np.zeros(n, dtype=bool)
+    # Match each current neighbour id with the same id in that agent's previous row.
+    big = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 2
+    rows = np.arange(n)[:, None]
+    prev_key = np.where(mem.prev_ids >= 0, rows * big + mem.prev_ids, -1).ravel()
+    order = np.argsort(prev_key)
+    sorted_keys = prev_key[order]
+    key = (rows * big + obs.nbr_ids).ravel()
+    pos = np.clip(np.searchsorted(sorted_keys, key), 0, len(sorted_keys) - 1)
+    found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
+    prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
+    now = obs.nbr_vel
+    num = np.linalg.norm(now - prev_v, axis=2)
+    den = np.linalg.norm(now, axis=2) + np.linalg.norm(prev_v, axis=2)
+    delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
+    return np.any(found.reshape(n, k) & near & (delta > delta_th), axis=1)
+
+
+class SwarmController:
+    """``EscapeController`` for N agents at once (same decisions, vectorised)."""
+
+    def __init__(self, n: int, params: SwarmParams, communication: bool = False) -> None:
+        self.n = n
+        self.params = params
+        self.communication = communication
+        self.memory = SwarmMemory.initial(n)
+
+    def _transition(self, obs: SwarmObservation, t: float) -> Padded:
+        """Sections 4.4 and 4.5 for every agent; returns the predators to escape from (world)."""
+        esc = self.params.escape
+        assert esc is not None
+        mem = self.memory
+        own = obs.position[:, None, :]
+        pred_world = obs.predators.values + own
+        dist = np.where(obs.predators.mask, np.linalg.norm(obs.predators.values, axis=2), np.inf)
+        seen = obs.predators.mask & (dist < esc.d_e2)
+        any_seen = seen.any(axis=1)
+        any_pred = obs.predators.mask.any(axis=1)
+        width = max(pred_world.shape[1], mem.last_predators.values.shape[1])
+
+        def widen(p: Padded) -> Padded:
+            pad = width - p.values.shape[1]
+            return Padded(np.pad(p.values, ((0, 0), (0, pad), (0, 0))),
+                          np.pad(p.mask, ((0, 0), (0, pad))))
+
+        seen_p = widen(Padded(pred_world, seen))
+        last_p = widen(mem.last_predators)
+        new_last = Padded(np.where(any_seen[:, None, None], seen_p.values, last_p.values),
+                          np.where(any_seen[:, None], seen_p.mask, last_p.mask))
+        t_last = np.where(any_seen, t, mem.t_last_detection)
+
+        mode = mem.mode.copy()
+        start = mem.t_passive_start.copy()
+        by_msg = np.zeros(self.n, dtype=bool)
+        decided = np.zeros(self.n, dtype=bool)
+        out_vals = np.zeros((self.n, max(width, obs.reported.values.shape[1]), 3))
+        out_mask = np.zeros(out_vals.shape[:2], dtype=bool)
+
+        def assign(sel: Mask, new_mode: int, src: Padded | None = None) -> None:
+            nonlocal decided
+            sel = sel & ~decided
+            mode[sel] = new_mode
+            if src is not None:
+                w = src.values.shape[1]
+                out_vals[sel, :w] = src.values[sel]
+                out_mask[sel, :w] = src.mask[sel]
+            decided |= sel
+
+        assign(np.any(dist < esc.d_e1, axis=1), ACTIVE, seen_p)  # 4.4.1
+        own_active = (mem.mode == ACTIVE) & ~mem.active_by_message
+        assign(own_active & any_seen, ACTIVE, seen_p)  # 4.4.3, still in sight within d_E2
+        assign(own_active & ~any_pred & (t - mem.t_last_detection <= esc.t_nd), ACTIVE, last_p)
+        if self.communication:  # 4.5
+            rep = obs.reported
+            rep_any = rep.mask.any(axis=1)
+            near = rep.mask & (np.linalg.norm(rep.values - own, axis=2) < esc.d_e2)
+            near_sel = rep_any & near.any(axis=1) & ~decided
+            by_msg |= near_sel
+            assign(near_sel, ACTIVE, Padded(rep.values, near))
+            passive_sel = rep_any & ~decided
+            start = np.where(passive_sel & (mem.mode != PASSIVE), t, start)
+            assign(passive_sel, PASSIVE)
+            assign(np.ones(self.n, dtype=bool), NORMAL)
+        else:  # 4.4.2, 4.4.3
+            was_passive = mem.mode == PASSIVE
+            assign(was_passive & (t - mem.t_passive_start < esc.t_esc), PASSIVE)
+            assign(was_passive, NORMAL)
+            if esc.passive_trigger is PassiveTrigger.LED_CODE:
+                evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
+            else:
+                near_nb = obs.nbr_mask & (np.linalg.norm(obs.nbr_rel, axis=2) < self.params.r_b)
+                evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th)
+            start = np.where(evidence & ~decided, t, start)
+            assign(evidence, PASSIVE)
+            assign(np.ones(self.n, dtype=bool), NORMAL)
+
+        self.memory = SwarmMemory(mode=mode, t_passive_start=start, t_last_detection=t_last,
+                                  active_by_message=by_msg, last_predators=new_last,
+                                  prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
+                                  t_prev=mem.t_prev)
+        return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
+
+    def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded) -> dict[str, Vec]:
+        """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``."""
+        p = self.params
+        n = self.n
+        coh, sep = _mode_params(p, mode)
+        dist, unit = _units(obs.nbr_rel)
+        near = obs.nbr_mask & (dist < p.r_b)  # section 2.1
+        count = near.sum(axis=1)
+        inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
+        f_c = _masked_sum(forces.cohesion_gain(dist, coh)[..., None] * unit, near) * inv_count  # (2.3)
+        f_s = -_masked_sum(forces.separation_gain(dist, sep)[..., None] * unit, near)  # (2.10)
+        f_a = p.alignment_k_a * _masked_sum(obs.nbr_vel, near) * inv_count  # (2.16)
+        f_o = np.zeros((n, 3))
+        if p.obstacle is not None and obs.obstacles.values.shape[1]:
+            po = p.obstacle
+            pts, m = obs.obstacles.values, obs.obstacles.mask
+            d_o, u_o = _units(pts)
+            p_o2 = np.where(d_o > po.r_o + po.l_min, d_o - po.r_o, po.l_min)  # (2.19)
+            inv = np.where(p_o2 < po.d_o_max, 1.0 / np.sqrt(p_o2) - 1.0 / np.sqrt(po.d_o_max), 0.0)
+            v = obs.velocity[:, None, :]
+            v_p = v - np.sum(u_o * v, axis=2, keepdims=True) * u_o  # (2.20), (2.21)
+            tol = 1e-9 * np.linalg.norm(obs.velocity, axis=1)[:, None]
+            _, v_pu = _units(v_p, tol)
+            f_each = -(po.k_o1 * inv)[..., None] * u_o + np.where(
+                (d_o > 0)[..., None], (po.k_o2 * inv)[..., None] * v_pu, 0.0)  # (2.17), (2.22)
+            m = m.astype(np.float64)
+            cnt = m.sum(axis=1)
+            f_o = _masked_sum(f_each, m.astype(bool)) / np.where(cnt > 0, cnt, 1.0)[:, None]  # (2.25)
+        f_e = np.zeros((n, 3))
+        if p.escape is not None and predators.values.shape[1]:
+            rel = predators.values - obs.position[:, None, :]
+            d_e, u_e = _units(rel)
+            eps = forces.escape_gain(d_e, p.escape.force)
+            cnt = predators.mask.sum(axis=1)
+            f_e = -_masked_sum(eps[..., None] * u_e, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
+        f_f = np.zeros((n, 3))
+        if p.following is not None:
+            speed, u_v = _units(obs.nbr_vel)
+            fp = p.following
+            eps = fp.k_f * np.log(fp.k_v * speed + fp.d_f)  # (4.6)
+            f_f = _masked_sum(eps[..., None] * u_v, near) * inv_count  # (4.5)
+            f_f = np.where((mode == PASSIVE)[:, None], f_f, 0.0)
+        f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
+        return {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
+                "escape": f_e, "following": f_f}
+
+    def step(self, obs: SwarmObservation, t: float) -> SwarmDecision:
+        """One control step of every agent at time ``t`` (s)."""
+        t_prev = self.memory.t_prev
+        if t_prev is not None and t < t_prev:
+            raise ValueError(f"control step at t={t} s is earlier than the last one ({t_prev} s)")
+        if self.params.has_escape:
+            predators = self._transition(obs, t)
+        else:
+            predators = Padded.empty(self.n)
+        mode = self.memory.mode
+        terms = self.forces(obs, mode, predators)
+        total = sum(terms.values())
+        dt = 0.0 if t_prev is None else t - t_prev
+        self.memory.t_prev = t
+        v_new = obs.velocity + total * dt  # (2.29)
+        p_new = obs.position + obs.velocity * dt + 0.5 * total * dt**2  # (2.32)
+        return SwarmDecision(desired_position=p_new, desired_velocity=v_new, mode=mode.copy(),
+                             predators=predators, force=terms)
