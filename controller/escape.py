@@ -24,6 +24,8 @@ from controller.params import PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 
+MAX_REPORTED = 4  # reported predator positions an agent escapes from: the nearest ones
+
 
 class EscapeMode(str, Enum):
     """The three escape modes of chapter 4."""
@@ -186,8 +188,10 @@ def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams)
     if not known:
         return False
     prev = np.stack([memory.previous_velocity[int(nb.ids[i])] for i in known])
-    delta = velocity_variance(nb.velocity[known], prev)
-    return bool(np.any(delta > esc.delta_th))
+    now = nb.velocity[known]
+    delta = velocity_variance(now, prev)
+    moving = np.maximum(np.linalg.norm(now, axis=1), np.linalg.norm(prev, axis=1)) > esc.delta_min_speed
+    return bool(np.any((delta > esc.delta_th) & (moving | (esc.delta_min_speed == 0))))
 
 
 def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmParams,
@@ -229,7 +233,10 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
                     if m.mode is EscapeMode.ACTIVE and len(m.predators)]
         if reported:
             predators = np.concatenate(reported)
-            near = predators[np.linalg.norm(predators - own_pos, axis=1) < esc.d_e2]
+            dist_rep = np.linalg.norm(predators - own_pos, axis=1)
+            order = np.argsort(dist_rep, kind="stable")
+            order = order[dist_rep[order] < esc.d_e2][:MAX_REPORTED]
+            near = predators[order]
             if len(near):
                 return replace(base, mode=EscapeMode.ACTIVE, active_by_message=True), near
             mode = EscapeMode.PASSIVE

@@ -119,9 +119,15 @@ class EscapeParams:
     t_esc: float  # s, Passive ends after this long (4.4.3)
     delta_th: float | None = None  # 1, threshold of (4.8); None where the LED code is used
     passive_trigger: PassiveTrigger = PassiveTrigger.VELOCITY
+    # m/s; beyond the thesis: (4.8) is ill-conditioned near hover (any jitter of a still MAV
+    # gives delta ~ 1), so a neighbour counts only when it moves faster than this in one of
+    # the two steps. 0 is the thesis' test exactly.
+    delta_min_speed: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
+        if not self.delta_min_speed >= 0:
+            raise ValueError("EscapeParams.delta_min_speed must be non-negative")
         _check_positive(self, "k_e", "d_e1", "d_e2", "t_nd", "t_esc")
         if self.delta_th is not None:
             _check_positive(self, "delta_th")

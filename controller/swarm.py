@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import forces
-from controller.escape import EscapeMode
+from controller.escape import MAX_REPORTED, EscapeMode
 from controller.params import PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
@@ -139,7 +139,18 @@ def _mode_params(params: SwarmParams, mode: NDArray[np.int8]) -> tuple[SimpleNam
             pick(params.normal.separation, pas.separation if pas else None))
 
 
-def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delta_th: float) -> Mask:
+def _nearest(p: Padded, origin: Vec, k: int) -> Padded:
+    """Per row, the ``k`` masked entries nearest to ``origin`` ``(N,3)`` (in a stable order)."""
+    if p.values.shape[1] <= k:
+        return p
+    dist = np.where(p.mask, np.linalg.norm(p.values - origin[:, None, :], axis=2), np.inf)
+    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    rows = np.arange(len(order))[:, None]
+    return Padded(p.values[rows, order], p.mask[rows, order])
+
+
+def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delta_th: float,
+                       min_speed: float = 0.0) -> Mask:
     """Per agent: delta (4.8) above delta_TH for a neighbour within r_B seen at the last step too."""
     n, k = obs.nbr_ids.shape
     if k == 0 or mem.prev_ids.shape[1] == 0:
@@ -158,7 +169,10 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     num = np.linalg.norm(now - prev_v, axis=2)
     den = np.linalg.norm(now, axis=2) + np.linalg.norm(prev_v, axis=2)
     delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
-    return np.any(found.reshape(n, k) & near & (delta > delta_th), axis=1)
+    moving = np.maximum(np.linalg.norm(now, axis=2), np.linalg.norm(prev_v, axis=2)) > min_speed
+    if min_speed == 0:
+        moving[:] = True
+    return np.any(found.reshape(n, k) & near & moving & (delta > delta_th), axis=1)
 
 
 class SwarmController:
@@ -221,7 +235,7 @@ class SwarmController:
             near = rep.mask & (np.linalg.norm(rep.values - own, axis=2) < esc.d_e2)
             near_sel = rep_any & near.any(axis=1) & ~decided
             by_msg |= near_sel
-            assign(near_sel, ACTIVE, Padded(rep.values, near))
+            assign(near_sel, ACTIVE, _nearest(Padded(rep.values, near), obs.position, MAX_REPORTED))
             passive_sel = rep_any & ~decided
             start = np.where(passive_sel & (mem.mode != PASSIVE), t, start)
             assign(passive_sel, PASSIVE)
@@ -234,7 +248,7 @@ class SwarmController:
                 evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
             else:
                 near_nb = obs.nbr_mask & (np.linalg.norm(obs.nbr_rel, axis=2) < self.params.r_b)
-                evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th)
+                evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
             assign(np.ones(self.n, dtype=bool), NORMAL)
@@ -291,15 +305,22 @@ class SwarmController:
         return {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
                 "escape": f_e, "following": f_f}
 
-    def step(self, obs: SwarmObservation, t: float) -> SwarmDecision:
-        """One control step of every agent at time ``t`` (s)."""
+    def step(self, obs: SwarmObservation, t: float, escape_enabled: bool = True) -> SwarmDecision:
+        """One control step of every agent at time ``t`` (s).
+
+        With ``escape_enabled`` False the agents fly Boids alone (Normal mode) but keep
+        remembering their neighbours' velocities: a swarm starting from rest would
+        otherwise read its own take-off as an escape (delta of (4.8) is 1 from rest).
+        """
         t_prev = self.memory.t_prev
         if t_prev is not None and t < t_prev:
             raise ValueError(f"control step at t={t} s is earlier than the last one ({t_prev} s)")
-        if self.params.has_escape:
+        if self.params.has_escape and escape_enabled:
             predators = self._transition(obs, t)
         else:
             predators = Padded.empty(self.n)
+            self.memory.prev_ids = obs.nbr_ids.copy()
+            self.memory.prev_vel = obs.nbr_vel.copy()
         mode = self.memory.mode
         terms = self.forces(obs, mode, predators)
         total = sum(terms.values())

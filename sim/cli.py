@@ -44,6 +44,36 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim_run(args: argparse.Namespace) -> int:
+    from sim.engine import Simulation
+    from sim.metrics import compute
+    from sim.report import write_outputs
+    from sim.scenario import load_sim_scenario
+
+    scenario = load_sim_scenario(args.scenario)
+    if args.sensing is not None and args.sensing != "states":
+        raise ValueError(f"--sensing {args.sensing}: not available yet (only 'states')")
+    result = Simulation(scenario, seed=args.seed).run(progress=not args.quiet)
+    metrics = compute(result)
+    files = write_outputs(result, metrics, args.out, with_plots=not args.no_plots)
+    c = metrics["collisions"]
+    print(f"{scenario.name} seed {result.seed}: t_s={metrics['t_s']} t_d={metrics['t_d']} "
+          f"t_e={metrics['t_e']} t_r={metrics['t_r']} min d predator={metrics['min_dist_predator']:.2f} m "
+          f"min d MAVs={metrics['min_dist_agents']:.2f} m collisions={c} "
+          f"real time x{metrics['real_time_factor']:.0f}")
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _sim_list(args: argparse.Namespace) -> int:
+    from sim.scenario import builtin_scenarios, load_sim_scenario
+
+    for name in builtin_scenarios():
+        sc = load_sim_scenario(name)
+        print(f"{name:26s} {sc.spec.description}")
+    return 0
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     from synth_data.scenario import builtin_scenarios, load_scenario
 
@@ -73,10 +103,28 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List the built-in rendering scenarios.")
     p.set_defaults(func=_scenarios)
 
+    p = sub.add_parser("sim", help="closed-loop simulations",
+                       description="Closed-loop swarm simulations with a predator.")
+    simsub = p.add_subparsers(dest="sim_command", required=True, parser_class=_Parser)
+    q = simsub.add_parser("run", help="run a scenario", description="Run a simulation scenario and "
+                          "write metrics.json, log.parquet and plots into --out.")
+    q.add_argument("scenario", help="built-in scenario name (see 'sim list') or YAML file")
+    q.add_argument("--out", required=True, type=Path, help="output folder")
+    q.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
+    q.add_argument("--sensing", choices=["states", "model", "render"], default=None,
+                   help="sensing fidelity (only 'states' so far)")
+    q.add_argument("--no-plots", action="store_true", help="skip the plots")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_sim_run)
+    q = simsub.add_parser("list", help="list the built-in scenarios",
+                          description="List the built-in simulation scenarios.")
+    q.set_defaults(func=_sim_list)
+
     p = sub.add_parser("demo", help="the main job on its embedded defaults",
-                       description="Render the default scene (hover-3) with both UV cameras and "
-                                   "write frames, truth and a preview image.")
-    p.add_argument("--out", default="uvdar-escape-demo", help="output folder")
+                       description="Run the default scenario (six-states-one-nocomm: six MAVs, "
+                                   "states sharing, one sees the predator, no communication) and "
+                                   "write metrics.json, report.md and the plots.")
+    p.add_argument("--out", default="demo-out", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
     return parser

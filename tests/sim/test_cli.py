@@ -52,8 +52,8 @@ def test_demo_runs(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sim.cli", "demo", "--out", str(out), "--quiet"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert (out / "preview.png").is_file() and (out / "left.mkv").is_file()
-    assert "preview:" in proc.stdout
+    assert (out / "report.md").is_file() and (out / "metrics.json").is_file()
+    assert (out / "predator_distance.png").is_file() and "report:" in proc.stdout
 
 
 @pytest.mark.parametrize(

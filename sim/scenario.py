@@ -1,0 +1,263 @@
+"""Simulation scenarios: validated YAML (built-ins in ``sim/scenarios/``) -> ``SimScenario``.
+
+An unknown key, a wrong type or an impossible value raises ValueError with one line
+naming the file and the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, PositiveFloat, ValidationError
+from pydantic import model_validator
+
+from controller.params import SwarmParams
+from sim.comm import ChannelParams
+from sim.dynamics import Limits
+
+BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+Vec3 = tuple[float, float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LimitsSpec(_Strict):
+    v_max: PositiveFloat = 4.0
+    a_max: PositiveFloat = 3.0
+    j_max: PositiveFloat = 20.0
+    lag: PositiveFloat = 0.15
+    k_p: PositiveFloat = 2.0
+    k_d: PositiveFloat = 2.8
+    radius: PositiveFloat = 0.35
+
+    def build(self) -> Limits:
+        return Limits(**self.model_dump())
+
+
+class SwarmSpec(_Strict):
+    count: int = Field(ge=1)
+    formation: Literal["grid", "random"] = "grid"
+    spacing: PositiveFloat = 4.0  # m
+    centre: Vec3 = (0.0, 0.0, 5.0)
+    layers: int = Field(1, ge=1)  # grid layers in z
+    limits: LimitsSpec = LimitsSpec()
+
+
+class CentreSpec(_Strict):
+    speed: PositiveFloat = 3.0
+
+
+class HuntSpec(_Strict):
+    speed: PositiveFloat = 4.0
+    law: Literal["pursuit", "pn"] = "pursuit"
+    lead: NonNegativeFloat = 0.5
+
+
+class WaypointSpec(_Strict):
+    points: list[Vec3] = Field(min_length=1)
+    speed: PositiveFloat = 3.0
+
+
+class ChaseSpec(_Strict):
+    speed: tuple[PositiveFloat, PositiveFloat] = (1.5, 4.0)
+    chase_time: tuple[PositiveFloat, PositiveFloat] = (5.0, 20.0)
+    pause_time: tuple[PositiveFloat, PositiveFloat] = (2.0, 8.0)
+
+
+class BehaviourSpec(_Strict):
+    centre: CentreSpec | None = None
+    hunt: HuntSpec | None = None
+    waypoints: WaypointSpec | None = None
+    chase: ChaseSpec | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> BehaviourSpec:
+        given = [k for k in ("centre", "hunt", "waypoints", "chase") if getattr(self, k)]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of centre, hunt, waypoints, chase (got {given})")
+        return self
+
+
+class PredatorSpec(_Strict):
+    start: Vec3
+    start_time: NonNegativeFloat = 0.0  # s, hovers until then
+    stop_time: PositiveFloat | None = None  # s, hovers from then on
+    behaviour: BehaviourSpec
+    limits: LimitsSpec = LimitsSpec(v_max=6.0, a_max=4.0, radius=0.5)
+    seen_by: Literal["all", "one"] = "all"
+    detection_range: PositiveFloat = 100.0  # m, states sharing of its position
+
+
+class WorldSpec(_Strict):
+    type: Literal["none", "forest", "house", "random"] = "none"
+    seed: int = 0
+    density: PositiveFloat = 0.01  # trees per m^2 (forest)
+    offset: tuple[float, float] = (0.0, 0.0)  # m (house)
+
+
+class CommSpec(_Strict):
+    latency: NonNegativeFloat = 0.05
+    loss: float = Field(0.0, ge=0, le=1)
+    range: PositiveFloat = 100.0
+
+
+class LossBurst(_Strict):
+    start: NonNegativeFloat
+    end: PositiveFloat
+
+
+class MavFailure(_Strict):
+    mav: int = Field(ge=0)
+    time: NonNegativeFloat
+
+
+class SensorDropout(_Strict):
+    mav: int = Field(ge=0)
+    start: NonNegativeFloat
+    end: PositiveFloat
+
+
+class FaultsSpec(_Strict):
+    loss_bursts: list[LossBurst] = []
+    failures: list[MavFailure] = []
+    dropouts: list[SensorDropout] = []
+
+
+class RatesSpec(_Strict):
+    physics: PositiveFloat = 50.0  # Hz
+    control: PositiveFloat = 10.0  # Hz
+
+
+class SimScenarioSpec(_Strict):
+    name: str
+    description: str = ""
+    table: str = ""  # the thesis table this scenario reproduces
+    duration: PositiveFloat
+    seed: int = 0
+    params: str = "gazebo-6-states"  # a preset name or a parameter YAML file
+    params_override: dict[str, Any] = {}
+    communication: bool = False
+    escape_after: NonNegativeFloat = 5.0  # s of Boids alone first, while the swarm forms
+    sensing: Literal["states", "model", "render"] = "states"
+    gps_noise: NonNegativeFloat = 0.1  # m, per axis
+    velocity_noise: NonNegativeFloat = 0.0  # m/s, per axis, white (the shared estimate is smooth)
+    tracking: Literal["none", "kalman"] = "none"
+    max_neighbours: int = Field(128, ge=1)
+    obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
+    lidar_step_deg: PositiveFloat = 0.5
+    lidar_range: PositiveFloat = 25.0
+    cluster_obstacles: bool = False
+    swarm: SwarmSpec
+    predator: PredatorSpec
+    world: WorldSpec = WorldSpec()
+    comm: CommSpec = CommSpec()
+    faults: FaultsSpec = FaultsSpec()
+    rates: RatesSpec = RatesSpec()
+
+    @model_validator(mode="after")
+    def _rates(self) -> SimScenarioSpec:
+        if self.rates.physics < self.rates.control:
+            raise ValueError("rates.physics must be at least rates.control")
+        for f in self.faults.failures + self.faults.dropouts:
+            if f.mav >= self.swarm.count:
+                raise ValueError(f"fault names MAV {f.mav}, the swarm has {self.swarm.count}")
+        return self
+
+
+@dataclass(frozen=True)
+class SimScenario:
+    """A validated simulation scenario with its parameters resolved."""
+
+    spec: SimScenarioSpec
+    params: SwarmParams
+    channel: ChannelParams
+    source: Path | None
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def initial_positions(self) -> np.ndarray:
+        """``(N,3)`` start positions of the swarm."""
+        sw = self.spec.swarm
+        rng = np.random.default_rng(self.spec.seed)
+        if sw.formation == "random":
+            side = sw.spacing * np.cbrt(sw.count / sw.layers) * 1.5
+            pts, tries = [], 0
+            while len(pts) < sw.count and tries < 100000:
+                tries += 1
+                c = rng.uniform(-side, side, 3) * [1, 1, 0.2 * sw.layers]
+                if all(np.linalg.norm(c - q) >= 0.75 * sw.spacing for q in pts):
+                    pts.append(c)
+            return np.asarray(pts) + sw.centre
+        per_layer = int(np.ceil(sw.count / sw.layers))
+        cols = int(np.ceil(np.sqrt(per_layer)))
+        idx = np.arange(sw.count)
+        layer, k = idx // per_layer, idx % per_layer
+        x, y = (k % cols) - (cols - 1) / 2, (k // cols) - (int(np.ceil(per_layer / cols)) - 1) / 2
+        z = layer - (sw.layers - 1) / 2
+        return np.column_stack([x, y, z]) * sw.spacing + sw.centre
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the built-in simulation scenarios."""
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.yaml"))
+
+
+def _format(exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    where = ".".join(str(x) for x in err["loc"])
+    if err["type"] == "extra_forbidden":
+        return f"unknown key '{where}'"
+    if err["type"] == "missing":
+        return f"missing key '{where}'"
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"'{where}': {msg}" if where else msg
+
+
+def parse(data: Any, source: Path | None = None) -> SimScenario:
+    """Validate a scenario mapping; errors name ``source`` and the key."""
+    label = str(source) if source is not None else "scenario"
+    try:
+        spec = SimScenarioSpec.model_validate(data)
+        params_path = Path(spec.params)
+        if spec.params in SwarmParams.presets():
+            base = SwarmParams.preset(spec.params)
+        else:
+            from sim.config import load_swarm_params
+
+            if not params_path.is_absolute() and source is not None:
+                params_path = source.parent / params_path
+            base = load_swarm_params(params_path)
+        params = SwarmParams.from_dict(spec.params_override, base=base) if spec.params_override else base
+        bursts = tuple((b.start, b.end) for b in spec.faults.loss_bursts)
+        channel = ChannelParams(latency=spec.comm.latency, loss=spec.comm.loss, range=spec.comm.range,
+                                bursts=bursts)
+    except ValidationError as exc:
+        raise ValueError(f"{label}: {_format(exc)}") from None
+    except ValueError as exc:
+        raise ValueError(f"{label}: {exc}") from None
+    return SimScenario(spec=spec, params=params, channel=channel, source=source)
+
+
+def load_sim_scenario(name_or_path: str | Path) -> SimScenario:
+    """A built-in simulation scenario by name, or a scenario YAML file."""
+    p = Path(name_or_path)
+    if not p.suffix and str(name_or_path) in builtin_scenarios():
+        p = BUILTIN_DIR / f"{name_or_path}.yaml"
+    if not p.is_file():
+        raise ValueError(f"{name_or_path}: neither a built-in simulation scenario "
+                         f"({', '.join(builtin_scenarios())}) nor a file")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError:
+        raise ValueError(f"{p}: invalid YAML") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{p}: a scenario must be a mapping")
+    return parse(data, p)

@@ -1,0 +1,45 @@
+# 50 MAVs between obstacles, states sharing, predator to the centre (thesis section 5.1, Table B.1); massless particles as in Matlab: near-ideal tracking
+name: matlab-50
+description: '50 MAVs between obstacles, states sharing, predator to the centre (thesis
+  section 5.1, Table B.1); massless particles as in Matlab: near-ideal tracking'
+table: B.1
+duration: 40.0
+seed: 0
+params: matlab-50
+sensing: states
+obstacle_sensing: ideal
+gps_noise: 0.0
+velocity_noise: 0.0
+swarm:
+  count: 50
+  formation: grid
+  spacing: 4.0
+  centre:
+  - 0.0
+  - 0.0
+  - 10.0
+  layers: 2
+  limits:
+    v_max: 3.0
+    a_max: 30.0
+    j_max: 2000.0
+    lag: 0.02
+    k_p: 20.0
+    k_d: 9.0
+    radius: 0.25
+predator:
+  start:
+  - 60.0
+  - 0.0
+  - 10.0
+  start_time: 2.0
+  behaviour:
+    centre:
+      speed: 3.0
+world:
+  type: forest
+  seed: 5
+  density: 0.006
+params_override:
+  escape:
+    delta_min_speed: 0.2

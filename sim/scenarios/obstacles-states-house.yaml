@@ -1,0 +1,34 @@
+# 6 MAVs, states sharing, a house and a car behind the swarm in its escape direction (section 5.5, Table B.6)
+name: obstacles-states-house
+description: 6 MAVs, states sharing, a house and a car behind the swarm in its escape
+  direction (section 5.5, Table B.6)
+table: B.6
+duration: 40.0
+seed: 0
+params: obstacles-6-states
+sensing: states
+swarm:
+  count: 6
+  formation: grid
+  spacing: 5.0
+  centre:
+  - 0.0
+  - 0.0
+  - 5.0
+predator:
+  start:
+  - 45.0
+  - 2.0
+  - 5.0
+  start_time: 2.0
+  behaviour:
+    centre:
+      speed: 3.0
+world:
+  type: house
+  offset:
+  - -30.0
+  - -2.0
+params_override:
+  escape:
+    delta_min_speed: 0.2

@@ -1,0 +1,31 @@
+# 6 MAVs, states sharing, one sees the predator, with communication (thesis Table 5.3)
+name: six-states-one-comm
+description: 6 MAVs, states sharing, one sees the predator, with communication (thesis
+  Table 5.3)
+table: '5.3'
+duration: 40.0
+seed: 0
+params: gazebo-6-states
+communication: true
+sensing: states
+swarm:
+  count: 6
+  formation: grid
+  spacing: 5.0
+  centre:
+  - 0.0
+  - 0.0
+  - 5.0
+predator:
+  start:
+  - 45.0
+  - 2.0
+  - 5.0
+  start_time: 2.0
+  behaviour:
+    centre:
+      speed: 3.0
+  seen_by: one
+params_override:
+  escape:
+    delta_min_speed: 0.2

@@ -1,0 +1,129 @@
+"""The closed loop end to end: built-in scenarios, determinism, faults, outputs, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from sim.cli import main
+from sim.engine import Simulation
+from sim.metrics import compute
+from sim.scenario import BUILTIN_DIR, builtin_scenarios, load_sim_scenario, parse
+
+THESIS_SCENARIOS = {
+    "matlab-50", "six-states-all-comm", "six-states-all-nocomm", "six-states-one-comm",
+    "six-states-one-nocomm", "boids-states-centre", "boids-states-hit", "obstacles-states-house",
+    "obstacles-states-forest",
+}
+
+
+def shortened(name: str, duration: float, **changes) -> object:
+    data = yaml.safe_load((BUILTIN_DIR / f"{name}.yaml").read_text())
+    data["duration"] = duration
+    data.update(changes)
+    return parse(data)
+
+
+def test_builtins_are_there_and_load():
+    assert THESIS_SCENARIOS <= set(builtin_scenarios())
+    for name in builtin_scenarios():
+        assert load_sim_scenario(name).spec.duration > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(THESIS_SCENARIOS - {"matlab-50"}))
+def test_every_builtin_runs_without_nan(name):
+    result = Simulation(shortened(name, 20.0)).run()
+    assert np.isfinite(result.log.position).all() and result.nan_events == 0
+    m = compute(result)
+    assert m["t_s"] is not None  # the predator reaches the swarm within 20 s
+
+
+@pytest.mark.slow
+def test_boids_alone_are_hit_when_hunted():
+    m = compute(Simulation(load_sim_scenario("boids-states-hit")).run())
+    assert m["collisions"]["mav_predator"] >= 1 and not m["escaped"]
+
+
+@pytest.mark.slow
+def test_escape_with_communication_reacts_faster_than_without():
+    comm = compute(Simulation(shortened("six-states-all-comm", 25.0)).run())
+    nocomm = compute(Simulation(shortened("six-states-all-nocomm", 25.0)).run())
+    assert comm["t_r"] is not None and nocomm["t_r"] is not None
+    assert comm["t_r"] < nocomm["t_r"]
+    assert comm["escaped"] and comm["collisions"]["mav_predator"] == 0
+
+
+def test_same_seed_same_run():
+    sc = shortened("six-states-all-comm", 6.0)
+    a, b = Simulation(sc, seed=4).run(), Simulation(sc, seed=4).run()
+    np.testing.assert_array_equal(a.log.position, b.log.position)
+    c = Simulation(sc, seed=5).run()
+    assert not np.array_equal(a.log.position, c.log.position)
+
+
+def test_faults_leave_no_nan():
+    sc = shortened("six-states-all-comm", 12.0, faults={
+        "loss_bursts": [{"start": 3.0, "end": 6.0}],
+        "failures": [{"mav": 2, "time": 4.0}],
+        "dropouts": [{"mav": 1, "start": 2.0, "end": 5.0}],
+    }, comm={"latency": 0.1, "loss": 0.3, "range": 100.0})
+    result = Simulation(sc).run()
+    assert np.isfinite(result.log.position).all() and result.nan_events == 0
+    assert not result.log.flying[-1, 2]  # the failed MAV fell
+    assert result.log.position[-1, 2, 2] == 0.0  # and lies on the ground
+
+
+def test_fast_predator_and_kalman_tracking():
+    sc = shortened("six-states-all-nocomm", 10.0, tracking="kalman", gps_noise=0.5,
+                   predator={"start": [30.0, 0.0, 5.0], "behaviour": {"hunt": {"speed": 9.0}},
+                             "limits": {"v_max": 10.0, "a_max": 8.0, "radius": 0.5}})
+    result = Simulation(sc).run()
+    assert np.isfinite(result.log.position).all()
+
+
+@pytest.mark.slow
+def test_sim_run_writes_metrics_log_and_plots(tmp_path):
+    path = tmp_path / "short.yaml"
+    data = yaml.safe_load((BUILTIN_DIR / "six-states-all-comm.yaml").read_text())
+    data["duration"] = 16.0
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    assert main(["sim", "run", str(path), "--out", str(out), "--seed", "1", "--quiet"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("t_s", "t_d", "t_e", "t_r", "min_dist_predator", "min_dist_agents", "min_dist_obstacles",
+                "collisions", "escaped", "real_time_factor"):
+        assert key in metrics
+    log = pd.read_parquet(out / "log.parquet")
+    assert set(log["mav"]) == set(range(6)) | {-1}
+    assert (out / "predator_distance.png").is_file() and (out / "agent_distance.png").is_file()
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"swarm": {"count": 6, "wings": 2}}, "unknown key 'swarm.wings'"),
+        ({"duration": -1}, "'duration'"),
+        ({"params": "no-such-preset"}, "no such parameter file"),
+        ({"faults": {"failures": [{"mav": 9, "time": 1.0}]}}, "fault names MAV 9"),
+    ],
+)
+def test_bad_scenarios_exit_2_with_one_line(tmp_path, capsys, change, match):
+    data = yaml.safe_load((BUILTIN_DIR / "six-states-all-comm.yaml").read_text())
+    data.update(change)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["sim", "run", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and match in err[0]
+    assert not (tmp_path / "o" / "metrics.json").exists()
+
+
+def test_unknown_scenario_and_sensing(tmp_path, capsys):
+    assert main(["sim", "run", "nope", "--out", str(tmp_path)]) == 2
+    assert main(["sim", "run", "six-states-all-comm", "--out", str(tmp_path), "--sensing", "render"]) == 2
+    assert "not available yet" in capsys.readouterr().err
