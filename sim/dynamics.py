@@ -52,17 +52,36 @@ class PointMasses:
 
 
 def _clip_norm(x: Vec, limit: float | Vec) -> Vec:
-    n = np.linalg.norm(x, axis=-1, keepdims=True)
-    lim = np.asarray(limit, dtype=np.float64).reshape(-1, 1) if np.ndim(limit) else limit
-    return np.where(n > lim, x * (lim / np.maximum(n, 1e-12)), x)
+    """Rows of ``x`` ``(N,3)`` scaled down to norms of at most ``limit`` (scalar or ``(N,1)``)."""
+    n = np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
+    return x * np.minimum(1.0, limit / np.maximum(n, 1e-12))
 
 
-def track(state: PointMasses, p_ref: Vec, v_ref: Vec, a_ref: Vec, limits: Limits, dt: float,
+@dataclass(frozen=True)
+class RowLimits:
+    """Limits per vehicle, ``(N,1)`` arrays, so that swarm and predator step together."""
+
+    v_max: Vec
+    a_max: Vec
+    j_max: Vec
+    lag: Vec
+    k_p: Vec
+    k_d: Vec
+
+    @staticmethod
+    def stack(*groups: tuple[Limits, int]) -> RowLimits:
+        """Rows for ``count`` vehicles of each ``Limits``, in order."""
+        def col(name: str) -> Vec:
+            return np.concatenate([np.full(count, getattr(lim, name)) for lim, count in groups])[:, None]
+        return RowLimits(*(col(n) for n in ("v_max", "a_max", "j_max", "lag", "k_p", "k_d")))
+
+
+def track(state: PointMasses, p_ref: Vec, v_ref: Vec, a_ref: Vec, limits: Limits | RowLimits, dt: float,
           active: NDArray[np.bool_] | None = None) -> PointMasses:
     """Advance ``dt`` s tracking the references ``(N,3)``; vehicles not ``active`` fall freely."""
     a_cmd = a_ref + limits.k_p * (p_ref - state.p) + limits.k_d * (v_ref - state.v)
     a_cmd = _clip_norm(a_cmd, limits.a_max)
-    a_lagged = state.a + (a_cmd - state.a) * min(1.0, dt / limits.lag)
+    a_lagged = state.a + (a_cmd - state.a) * np.minimum(1.0, dt / limits.lag)
     a_new = state.a + _clip_norm(a_lagged - state.a, limits.j_max * dt)
     if active is not None:
         a_new = np.where(active[:, None], a_new, [0.0, 0.0, -GRAVITY])

@@ -24,7 +24,7 @@ from controller.swarm import ACTIVE, Padded, SwarmController, SwarmDecision, Swa
 from controller.tracking import NeighbourTracker
 from sim import world as wl
 from sim.comm import Channel
-from sim.dynamics import PointMasses, track
+from sim.dynamics import PointMasses, RowLimits, track
 from sim.predators import HumanChase, HuntNearest, PredatorPolicy, ScriptedWaypoints, StopAfter, ToCentre
 from sim.scenario import SimScenario
 from synth_data.scene import Obstacles
@@ -112,14 +112,16 @@ class StatesSharing:
     """States sharing (section 3.1): each MAV broadcasts its GPS position and velocity; the
     predator's state is shared to the MAVs that see it (all, or one)."""
 
-    def __init__(self, sc: SimScenario, channel: Channel, rng: np.random.Generator, control_dt: float) -> None:
+    def __init__(self, sc: SimScenario, channel: Channel, rng: np.random.Generator,
+                 control_dt: float) -> None:
         self.sc = sc
         self.channel = channel
         self.rng = rng
         n = sc.spec.swarm.count
         self.lag = channel.lag_steps(control_dt)
         self.history: list[tuple[Vec, Vec]] = []  # broadcast (position, velocity) per step
-        self.seers = np.ones(n, dtype=bool) if sc.spec.predator.seen_by == "all" else np.eye(1, n, 0, dtype=bool)[0]
+        self.seers = np.zeros(n, dtype=bool)
+        self.seers[: n if sc.spec.predator.seen_by == "all" else 1] = True
         self.r_sense = sc.params.r_b * 1.2
         self.k = min(sc.spec.max_neighbours, n - 1)
         self.last_decision: SwarmDecision | None = None
@@ -130,24 +132,29 @@ class StatesSharing:
 
     def _obstacles(self, state: WorldState) -> Padded:
         n = len(state.mavs.p)
+        spec = self.sc.spec
         predator_as_obstacle = not self.sc.params.has_escape  # Boids alone see it as an obstacle
+        r_pred = spec.predator.limits.radius
+        if spec.obstacle_sensing == "ideal" and self.clustering is None:
+            pts, mask = wl.nearest_points_many(state.mavs.p, state.obstacles, spec.lidar_range)
+            if predator_as_obstacle:
+                rel = state.predator.p[0] - state.mavs.p
+                d = np.linalg.norm(rel, axis=1, keepdims=True)
+                surf = rel * (1 - r_pred / np.maximum(d, 1e-9))
+                pts = np.concatenate([pts, surf[:, None, :]], axis=1)
+                mask = np.concatenate([mask, d < spec.lidar_range], axis=1)
+            return Padded(pts, mask & state.flying[:, None])
         rows = []
         for i in range(n):
             if not state.flying[i]:
                 rows.append(np.zeros((0, 3)))
                 continue
             p = state.mavs.p[i]
-            if self.sc.spec.obstacle_sensing == "lidar":
+            if spec.obstacle_sensing == "lidar":
                 pts = self.lidar.scan(p, state.obstacles, state.predator.p if predator_as_obstacle else None,
-                                      self.sc.spec.predator.limits.radius)
+                                      r_pred)
             else:
-                pts = wl.nearest_points(p, state.obstacles, self.sc.spec.lidar_range)
-                if predator_as_obstacle:
-                    rel = state.predator.p[0] - p
-                    d = np.linalg.norm(rel)
-                    surf = rel * (1 - self.sc.spec.predator.limits.radius / max(d, 1e-9))
-                    if d < self.sc.spec.lidar_range:
-                        pts = np.concatenate([pts, surf[None]])
+                pts = wl.nearest_points(p, state.obstacles, spec.lidar_range)
             if self.clustering is not None and len(pts):
                 pts = nearest_per_cluster(pts, self.clustering.link, self.clustering.relative_link)
             rows.append(pts)
@@ -247,6 +254,7 @@ class Simulation:
         self.policy = make_predator_policy(sc, self.seed, self.physics_dt)
         self.mav_limits = spec.swarm.limits.build()
         self.pred_limits = spec.predator.limits.build()
+        self._row_limits = RowLimits.stack((self.mav_limits, n), (self.pred_limits, 1))
         self._ref = (self.state.mavs.p.copy(), np.zeros((n, 3)), np.zeros((n, 3)), 0.0)
         self.nan_events = 0
 
@@ -270,17 +278,27 @@ class Simulation:
         for mav, t_fail in self.failures.items():
             if t >= t_fail:
                 self.alive[mav] = False
-        s.mavs = track(s.mavs, p0 + v0 * tau + 0.5 * a * tau**2, v0 + a * tau, a, self.mav_limits,
-                       self.physics_dt, active=self.alive)
+        flying = s.flying
+        v_des = self.policy.velocity(t, s.predator.p[0], s.predator.v[0], s.mavs.p[flying], s.mavs.v[flying])
+        v_des = np.nan_to_num(np.asarray(v_des, float))
+        # Swarm and predator step together: the predator is the last row, tracking a velocity.
+        both = PointMasses(np.vstack([s.mavs.p, s.predator.p]), np.vstack([s.mavs.v, s.predator.v]),
+                           np.vstack([s.mavs.a, s.predator.a]))
+        p_ref = np.vstack([p0 + v0 * tau + 0.5 * a * tau**2, s.predator.p])
+        v_ref = np.vstack([v0 + a * tau, v_des[None]])
+        a_ref = np.vstack([a, np.zeros((1, 3))])
+        k_p = self._row_limits.k_p.copy()
+        k_p[-1] = 0.0  # the predator follows its desired velocity only
+        limits = RowLimits(self._row_limits.v_max, self._row_limits.a_max, self._row_limits.j_max,
+                           self._row_limits.lag, k_p, self._row_limits.k_d)
+        both = track(both, p_ref, v_ref, a_ref, limits, self.physics_dt, active=np.append(self.alive, True))
+        n = len(s.mavs.p)
+        s.mavs = PointMasses(both.p[:n], both.v[:n], both.a[:n])
+        s.predator = PointMasses(both.p[n:], both.v[n:], both.a[n:])
         landed = s.mavs.p[:, 2] <= 0.0
         s.mavs.p[landed, 2] = 0.0
         s.mavs.v[landed] = 0.0
         s.flying = self.alive & ~landed
-        flying = s.flying
-        v_des = self.policy.velocity(t, s.predator.p[0], s.predator.v[0], s.mavs.p[flying], s.mavs.v[flying])
-        v_des = np.nan_to_num(np.asarray(v_des, float))
-        s.predator = track(s.predator, s.predator.p, v_des[None], np.zeros((1, 3)), self.pred_limits,
-                           self.physics_dt)
         s.t = t + self.physics_dt
 
     def run(self, progress: bool = False) -> SimResult:

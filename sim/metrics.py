@@ -60,7 +60,8 @@ def compute(result: SimResult) -> dict:
     min_agents, mav_mav = np.inf, 0
     if n > 1:
         iu = np.triu_indices(n, 1)
-        dd = np.linalg.norm(log.position[:, :, None, :] - log.position[:, None, :, :], axis=3)[:, iu[0], iu[1]]
+        gap = log.position[:, :, None, :] - log.position[:, None, :, :]
+        dd = np.linalg.norm(gap, axis=3)[:, iu[0], iu[1]]
         both = flying[:, iu[0]] & flying[:, iu[1]]
         dd = np.where(both, dd, np.inf)
         min_agents = float(dd.min())

@@ -151,7 +151,8 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     return files
 
 
-def write_outputs(result: SimResult, metrics: dict, out_dir: str | Path, with_plots: bool = True) -> list[Path]:
+def write_outputs(result: SimResult, metrics: dict, out_dir: str | Path,
+                  with_plots: bool = True) -> list[Path]:
     """metrics.json, log.parquet and the plots; metrics.json is written last (its presence
     marks a complete run)."""
     out = Path(out_dir)

@@ -117,6 +117,28 @@ def nearest_points(position: Vec, obstacles: Obstacles, max_range: float = 25.0)
     return pts[np.linalg.norm(pts, axis=1) < max_range]
 
 
+def nearest_points_many(positions: Vec, obstacles: Obstacles, max_range: float = 25.0
+                        ) -> tuple[Vec, NDArray[np.bool_]]:
+    """``nearest_points`` for ``(N,3)`` positions at once: ``(N,M,3)`` relative points, one per
+    obstacle, and the ``(N,M)`` mask of those within ``max_range``."""
+    parts = []
+    cyl = obstacles.cylinders
+    if len(cyl):
+        dxy = positions[:, None, :2] - cyl[None, :, :2]
+        n = np.linalg.norm(dxy, axis=2, keepdims=True)
+        surf = cyl[None, :, :2] + dxy * (cyl[None, :, 2:3] / np.maximum(n, 1e-9))
+        z = np.clip(positions[:, None, 2], cyl[None, :, 3], cyl[None, :, 4])
+        parts.append(np.concatenate([surf, z[..., None]], axis=2) - positions[:, None, :])
+    box = obstacles.boxes
+    if len(box):
+        here = positions[:, None, :]
+        parts.append(np.clip(here, box[None, :, :3], box[None, :, 3:]) - here)
+    if not parts:
+        return np.zeros((len(positions), 0, 3)), np.zeros((len(positions), 0), dtype=bool)
+    pts = np.concatenate(parts, axis=1)
+    return pts, np.linalg.norm(pts, axis=2) < max_range
+
+
 def surface_distance(points: Vec, obstacles: Obstacles) -> Vec:
     """Distance ``(n,)`` from each point ``(n,3)`` to the nearest obstacle surface (inf if none)."""
     best = np.full(len(points), np.inf)

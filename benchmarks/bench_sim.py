@@ -1,0 +1,65 @@
+"""Simulation speed: control steps per second and real time factor against swarm size.
+
+Runs a states-sharing swarm of N MAVs (grid, 4 m spacing, 3 layers for large N) with a
+predator flying to its centre, no obstacles, for a few simulated seconds, at 50 Hz physics
+and 10 Hz control; neighbours come from a scipy cKDTree (at most 64 per MAV). Also times
+the built-in ``matlab-50`` scenario (50 MAVs between trees, 40 s) end to end.
+
+Run: ``python benchmarks/bench_sim.py [--quick] [--out FILE]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sim.engine import Simulation
+from sim.scenario import load_sim_scenario, parse
+
+
+def swarm_scenario(n: int, duration: float):
+    layers = 1 if n <= 100 else 3
+    return parse({
+        "name": f"bench-{n}", "duration": duration, "params": "matlab-50", "sensing": "states",
+        "obstacle_sensing": "ideal", "max_neighbours": 64, "gps_noise": 0.0,
+        "swarm": {"count": n, "formation": "grid", "spacing": 4.0, "centre": [0.0, 0.0, 20.0],
+                  "layers": layers},
+        "predator": {"start": [200.0, 0.0, 20.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 3.0}}},
+    })
+
+
+def timed(sc) -> dict:
+    sim = Simulation(sc)
+    start = time.perf_counter()
+    result = sim.run()
+    wall = time.perf_counter() - start
+    steps = len(result.log.t)
+    return {"mavs": sc.spec.swarm.count, "simulated_s": sc.spec.duration, "wall_s": wall,
+            "control_steps_per_s": steps / wall, "real_time_factor": sc.spec.duration / wall,
+            "finite": bool(np.isfinite(result.log.position).all())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_sim.json"))
+    args = ap.parse_args(argv)
+    sizes = [(10, 20.0), (100, 10.0), (1000, 3.0), (10000, 1.0)]
+    if args.quick:
+        sizes = [(10, 10.0), (100, 5.0), (1000, 1.0)]
+    rows = [timed(swarm_scenario(n, d)) for n, d in sizes]
+    matlab = timed(load_sim_scenario("matlab-50"))
+    result = {"scaling": rows, "matlab_50": matlab, "machine": platform.machine(), "quick": args.quick}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
