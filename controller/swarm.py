@@ -155,16 +155,20 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     n, k = obs.nbr_ids.shape
     if k == 0 or mem.prev_ids.shape[1] == 0:
         return np.zeros(n, dtype=bool)
-    # Match each current neighbour id with the same id in that agent's previous row.
-    big = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 2
-    rows = np.arange(n)[:, None]
-    prev_key = np.where(mem.prev_ids >= 0, rows * big + mem.prev_ids, -1).ravel()
-    order = np.argsort(prev_key)
-    sorted_keys = prev_key[order]
-    key = (rows * big + obs.nbr_ids).ravel()
-    pos = np.clip(np.searchsorted(sorted_keys, key), 0, len(sorted_keys) - 1)
-    found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
-    prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
+    if mem.prev_ids.shape == obs.nbr_ids.shape and np.array_equal(mem.prev_ids, obs.nbr_ids):
+        found = (obs.nbr_ids >= 0).ravel()  # same neighbours in the same slots as last step
+        prev_v = mem.prev_vel
+    else:
+        # Match each current neighbour id with the same id in that agent's previous row.
+        big = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 2
+        rows = np.arange(n)[:, None]
+        prev_key = np.where(mem.prev_ids >= 0, rows * big + mem.prev_ids, -1).ravel()
+        order = np.argsort(prev_key)
+        sorted_keys = prev_key[order]
+        key = (rows * big + obs.nbr_ids).ravel()
+        pos = np.clip(np.searchsorted(sorted_keys, key), 0, len(sorted_keys) - 1)
+        found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
+        prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
     now = obs.nbr_vel
     num = np.linalg.norm(now - prev_v, axis=2)
     den = np.linalg.norm(now, axis=2) + np.linalg.norm(prev_v, axis=2)
@@ -199,6 +203,8 @@ class SwarmController:
 
         def widen(p: Padded) -> Padded:
             pad = width - p.values.shape[1]
+            if pad == 0:
+                return p
             return Padded(np.pad(p.values, ((0, 0), (0, pad), (0, 0))),
                           np.pad(p.mask, ((0, 0), (0, pad))))
 

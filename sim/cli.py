@@ -57,10 +57,16 @@ def _sim_run(args: argparse.Namespace) -> int:
     metrics = compute(result)
     files = write_outputs(result, metrics, args.out, with_plots=not args.no_plots)
     c = metrics["collisions"]
-    print(f"{scenario.name} seed {result.seed}: t_s={metrics['t_s']} t_d={metrics['t_d']} "
-          f"t_e={metrics['t_e']} t_r={metrics['t_r']} min d predator={metrics['min_dist_predator']:.2f} m "
-          f"min d MAVs={metrics['min_dist_agents']:.2f} m collisions={c} "
-          f"real time x{metrics['real_time_factor']:.0f}")
+
+    def f(key: str) -> str:
+        value = metrics[key]
+        return "-" if value is None else f"{value:.2f}"
+
+    print(f"{scenario.name} seed {result.seed}: t_s={f('t_s')} t_d={f('t_d')} t_e={f('t_e')} "
+          f"t_r={f('t_r')} s; min distance to predator {f('min_dist_predator')} m, between MAVs "
+          f"{f('min_dist_agents')} m, to obstacles {f('min_dist_obstacles')} m; collisions "
+          f"MAV-MAV {c['mav_mav']}, MAV-predator {c['mav_predator']}, MAV-obstacle {c['mav_obstacle']}; "
+          f"{f('real_time_factor')}x real time")
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
 

@@ -38,7 +38,8 @@ def run_demo(out_dir: Path, progress: bool = True) -> DemoResult:
     c = metrics["collisions"]
     lines = (
         f"scenario {scenario.name}: {scenario.spec.description}",
-        f"t_s={metrics['t_s']} s, t_d={metrics['t_d']} s, t_e={metrics['t_e']} s, t_r={metrics['t_r']} s",
+        f"t_s={metrics['t_s']} s, t_d={metrics['t_d']} s, t_e={metrics['t_e']} s, t_r={metrics['t_r']} s "
+        "(thesis Table 5.4: 10.888, 10.918, 11.852, 0.934)",
         f"min distance to the predator {metrics['min_dist_predator']:.2f} m, between MAVs "
         f"{metrics['min_dist_agents']:.2f} m; collisions {c}",
         f"{metrics['duration']:.0f} s simulated in {metrics['wall_time']:.1f} s "

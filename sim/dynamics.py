@@ -51,7 +51,7 @@ class PointMasses:
         return PointMasses(p, np.zeros_like(p), np.zeros_like(p))
 
 
-def _clip_norm(x: Vec, limit: float | Vec) -> Vec:
+def clip_norm(x: Vec, limit: float | Vec) -> Vec:
     """Rows of ``x`` ``(N,3)`` scaled down to norms of at most ``limit`` (scalar or ``(N,1)``)."""
     n = np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
     return x * np.minimum(1.0, limit / np.maximum(n, 1e-12))
@@ -80,14 +80,14 @@ def track(state: PointMasses, p_ref: Vec, v_ref: Vec, a_ref: Vec, limits: Limits
           active: NDArray[np.bool_] | None = None) -> PointMasses:
     """Advance ``dt`` s tracking the references ``(N,3)``; vehicles not ``active`` fall freely."""
     a_cmd = a_ref + limits.k_p * (p_ref - state.p) + limits.k_d * (v_ref - state.v)
-    a_cmd = _clip_norm(a_cmd, limits.a_max)
+    a_cmd = clip_norm(a_cmd, limits.a_max)
     a_lagged = state.a + (a_cmd - state.a) * np.minimum(1.0, dt / limits.lag)
-    a_new = state.a + _clip_norm(a_lagged - state.a, limits.j_max * dt)
+    a_new = state.a + clip_norm(a_lagged - state.a, limits.j_max * dt)
     if active is not None:
         a_new = np.where(active[:, None], a_new, [0.0, 0.0, -GRAVITY])
     v_new = state.v + a_new * dt
     if active is not None:
-        v_new = np.where(active[:, None], _clip_norm(v_new, limits.v_max), v_new)
+        v_new = np.where(active[:, None], clip_norm(v_new, limits.v_max), v_new)
     else:
-        v_new = _clip_norm(v_new, limits.v_max)
+        v_new = clip_norm(v_new, limits.v_max)
     return PointMasses(state.p + v_new * dt, v_new, a_new)

@@ -24,7 +24,7 @@ from controller.swarm import ACTIVE, Padded, SwarmController, SwarmDecision, Swa
 from controller.tracking import NeighbourTracker
 from sim import world as wl
 from sim.comm import Channel
-from sim.dynamics import PointMasses, RowLimits, track
+from sim.dynamics import PointMasses, RowLimits, clip_norm, track
 from sim.predators import HumanChase, HuntNearest, PredatorPolicy, ScriptedWaypoints, StopAfter, ToCentre
 from sim.scenario import SimScenario
 from synth_data.scene import Obstacles
@@ -293,6 +293,11 @@ class Simulation:
                            self._row_limits.lag, k_p, self._row_limits.k_d)
         both = track(both, p_ref, v_ref, a_ref, limits, self.physics_dt, active=np.append(self.alive, True))
         n = len(s.mavs.p)
+        if self.sc.spec.swarm.dynamics == "ideal":
+            v = clip_norm(v_ref[:n] + a * self.physics_dt, self.mav_limits.v_max)
+            v = np.where(self.alive[:, None], v, both.v[:n])
+            both.p[:n] = np.where(self.alive[:, None], s.mavs.p + v * self.physics_dt, both.p[:n])
+            both.v[:n], both.a[:n] = v, np.where(self.alive[:, None], a, both.a[:n])
         s.mavs = PointMasses(both.p[:n], both.v[:n], both.a[:n])
         s.predator = PointMasses(both.p[n:], both.v[n:], both.a[n:])
         landed = s.mavs.p[:, 2] <= 0.0

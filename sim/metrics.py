@@ -82,9 +82,12 @@ def compute(result: SimResult) -> dict:
     def num(x: float) -> float | None:
         return None if x is None or not np.isfinite(x) else float(x)
 
+    def ms(x: float | None) -> float | None:  # times to the millisecond
+        return None if x is None else round(x, 3)
+
     return {
         "scenario": sc.name, "seed": result.seed, "table": sc.spec.table,
-        "t_s": t_s, "t_d": t_d, "t_e": t_e, "t_r": t_r,
+        "t_s": ms(t_s), "t_d": ms(t_d), "t_e": ms(t_e), "t_r": ms(t_r),
         "min_dist_predator": num(d_pred_f.min()),
         "mean_dist_predator": num(np.mean(np.min(d_pred_f, axis=1)[np.isfinite(np.min(d_pred_f, axis=1))])),
         "min_dist_agents": num(min_agents),

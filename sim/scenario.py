@@ -35,7 +35,7 @@ class _Strict(BaseModel):
 
 
 class LimitsSpec(_Strict):
-    v_max: PositiveFloat = 4.0
+    v_max: PositiveFloat = 2.0  # m/s: the MPC tracker's constraint in the thesis' swarm runs
     a_max: PositiveFloat = 3.0
     j_max: PositiveFloat = 20.0
     lag: PositiveFloat = 0.15
@@ -54,6 +54,9 @@ class SwarmSpec(_Strict):
     centre: Vec3 = (0.0, 0.0, 5.0)
     layers: int = Field(1, ge=1)  # grid layers in z
     limits: LimitsSpec = LimitsSpec()
+    # point-mass: tracking with limits and lag (Gazebo-like); ideal: massless particles that
+    # move at the controller's velocity (2.29), capped at v_max (the thesis' Matlab runs)
+    dynamics: Literal["point-mass", "ideal"] = "point-mass"
 
 
 class CentreSpec(_Strict):

@@ -1,7 +1,7 @@
-# 50 MAVs between obstacles, states sharing, predator to the centre (thesis section 5.1, Table B.1); massless particles as in Matlab: near-ideal tracking
+# 50 MAVs between obstacles, states sharing, predator to the centre (thesis section 5.1, Table B.1); near-ideal tracking for the Matlab particles
 name: matlab-50
-description: '50 MAVs between obstacles, states sharing, predator to the centre (thesis
-  section 5.1, Table B.1); massless particles as in Matlab: near-ideal tracking'
+description: 50 MAVs between obstacles, states sharing, predator to the centre (thesis
+  section 5.1, Table B.1); near-ideal tracking for the Matlab particles
 table: B.1
 duration: 40.0
 seed: 0
@@ -43,3 +43,6 @@ world:
 params_override:
   escape:
     delta_min_speed: 0.2
+rates:
+  physics: 50.0
+  control: 10.0

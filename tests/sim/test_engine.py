@@ -127,3 +127,11 @@ def test_unknown_scenario_and_sensing(tmp_path, capsys):
     assert main(["sim", "run", "nope", "--out", str(tmp_path)]) == 2
     assert main(["sim", "run", "six-states-all-comm", "--out", str(tmp_path), "--sensing", "render"]) == 2
     assert "not available yet" in capsys.readouterr().err
+
+
+def test_ideal_particles_follow_the_controller_velocity():
+    sc = shortened("six-states-all-comm", 3.0, swarm={"count": 6, "spacing": 5.0, "dynamics": "ideal",
+                                                      "limits": {"v_max": 1.0}})
+    result = Simulation(sc).run()
+    speed = np.linalg.norm(result.log.velocity, axis=2)
+    assert np.isfinite(result.log.position).all() and speed.max() <= 1.0 + 1e-9
