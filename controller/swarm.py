@@ -110,21 +110,30 @@ class SwarmDecision:
         return [MODES[m] for m in self.mode]
 
 
+def _norm(v: Vec) -> Vec:
+    """Euclidean norm over the last axis (einsum: several times faster than linalg.norm here)."""
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 def _masked_sum(values: Vec, mask: Mask) -> Vec:
     return np.einsum("nk,nki->ni", mask.astype(np.float64), values)
 
 
 def _units(v: Vec, tol: Vec | float = 0.0) -> tuple[Vec, Vec]:
-    norms = np.linalg.norm(v, axis=-1)
+    norms = _norm(v)
     tol_arr = np.asarray(tol)
     has = norms > (tol_arr[..., None] if tol_arr.ndim and tol_arr.ndim < norms.ndim else tol_arr)
     safe = np.where(has, norms, 1.0)
     return norms, np.where(has[..., None], v / safe[..., None], 0.0)
 
 
-def _mode_params(params: SwarmParams, mode: NDArray[np.int8]) -> tuple[SimpleNamespace, SimpleNamespace]:
+def _mode_params(params: SwarmParams, mode: NDArray[np.int8]) -> tuple[object, object]:
     """Cohesion and separation parameters per agent, ``(N,1)`` arrays, by mode (Tables 4.1, 4.2)."""
     passive = (mode == PASSIVE)[:, None]
+    if not passive.any():
+        return params.normal.cohesion, params.normal.separation
+    if params.passive is not None and passive.all():
+        return params.passive.cohesion, params.passive.separation
 
     def pick(normal_obj, passive_obj):
         out = {}
@@ -143,7 +152,7 @@ def _nearest(p: Padded, origin: Vec, k: int) -> Padded:
     """Per row, the ``k`` masked entries nearest to ``origin`` ``(N,3)`` (in a stable order)."""
     if p.values.shape[1] <= k:
         return p
-    dist = np.where(p.mask, np.linalg.norm(p.values - origin[:, None, :], axis=2), np.inf)
+    dist = np.where(p.mask, _norm(p.values - origin[:, None, :]), np.inf)
     order = np.argsort(dist, axis=1, kind="stable")[:, :k]
     rows = np.arange(len(order))[:, None]
     return Padded(p.values[rows, order], p.mask[rows, order])
@@ -170,10 +179,10 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
         found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
         prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
     now = obs.nbr_vel
-    num = np.linalg.norm(now - prev_v, axis=2)
-    den = np.linalg.norm(now, axis=2) + np.linalg.norm(prev_v, axis=2)
+    num = _norm(now - prev_v)
+    den = _norm(now) + _norm(prev_v)
     delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
-    moving = np.maximum(np.linalg.norm(now, axis=2), np.linalg.norm(prev_v, axis=2)) > min_speed
+    moving = np.maximum(_norm(now), _norm(prev_v)) > min_speed
     if min_speed == 0:
         moving[:] = True
     return np.any(found.reshape(n, k) & near & moving & (delta > delta_th), axis=1)
@@ -195,7 +204,7 @@ class SwarmController:
         mem = self.memory
         own = obs.position[:, None, :]
         pred_world = obs.predators.values + own
-        dist = np.where(obs.predators.mask, np.linalg.norm(obs.predators.values, axis=2), np.inf)
+        dist = np.where(obs.predators.mask, _norm(obs.predators.values), np.inf)
         seen = obs.predators.mask & (dist < esc.d_e2)
         any_seen = seen.any(axis=1)
         any_pred = obs.predators.mask.any(axis=1)
@@ -238,7 +247,7 @@ class SwarmController:
         if self.communication:  # 4.5
             rep = obs.reported
             rep_any = rep.mask.any(axis=1)
-            near = rep.mask & (np.linalg.norm(rep.values - own, axis=2) < esc.d_e2)
+            near = rep.mask & (_norm(rep.values - own) < esc.d_e2)
             near_sel = rep_any & near.any(axis=1) & ~decided
             by_msg |= near_sel
             assign(near_sel, ACTIVE, _nearest(Padded(rep.values, near), obs.position, MAX_REPORTED))
@@ -253,7 +262,7 @@ class SwarmController:
             if esc.passive_trigger is PassiveTrigger.LED_CODE:
                 evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
             else:
-                near_nb = obs.nbr_mask & (np.linalg.norm(obs.nbr_rel, axis=2) < self.params.r_b)
+                near_nb = obs.nbr_mask & (_norm(obs.nbr_rel) < self.params.r_b)
                 evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
@@ -274,9 +283,12 @@ class SwarmController:
         near = obs.nbr_mask & (dist < p.r_b)  # section 2.1
         count = near.sum(axis=1)
         inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
-        f_c = _masked_sum(forces.cohesion_gain(dist, coh)[..., None] * unit, near) * inv_count  # (2.3)
-        f_s = -_masked_sum(forces.separation_gain(dist, sep)[..., None] * unit, near)  # (2.10)
-        f_a = p.alignment_k_a * _masked_sum(obs.nbr_vel, near) * inv_count  # (2.16)
+        # Per-neighbour gains times the mask, then one weighted sum over neighbours each.
+        w_c = np.where(near, forces.cohesion_gain(dist, coh), 0.0)
+        w_s = np.where(near, forces.separation_gain(dist, sep), 0.0)
+        f_c = np.einsum("nk,nki->ni", w_c, unit) * inv_count  # (2.3)
+        f_s = -np.einsum("nk,nki->ni", w_s, unit)  # (2.10)
+        f_a = p.alignment_k_a * np.einsum("nk,nki->ni", near.astype(np.float64), obs.nbr_vel) * inv_count
         f_o = np.zeros((n, 3))
         if p.obstacle is not None and obs.obstacles.values.shape[1]:
             po = p.obstacle
@@ -286,7 +298,7 @@ class SwarmController:
             inv = np.where(p_o2 < po.d_o_max, 1.0 / np.sqrt(p_o2) - 1.0 / np.sqrt(po.d_o_max), 0.0)
             v = obs.velocity[:, None, :]
             v_p = v - np.sum(u_o * v, axis=2, keepdims=True) * u_o  # (2.20), (2.21)
-            tol = 1e-9 * np.linalg.norm(obs.velocity, axis=1)[:, None]
+            tol = 1e-9 * _norm(obs.velocity)[:, None]
             _, v_pu = _units(v_p, tol)
             f_each = -(po.k_o1 * inv)[..., None] * u_o + np.where(
                 (d_o > 0)[..., None], (po.k_o2 * inv)[..., None] * v_pu, 0.0)  # (2.17), (2.22)
@@ -294,14 +306,14 @@ class SwarmController:
             cnt = m.sum(axis=1)
             f_o = _masked_sum(f_each, m.astype(bool)) / np.where(cnt > 0, cnt, 1.0)[:, None]  # (2.25)
         f_e = np.zeros((n, 3))
-        if p.escape is not None and predators.values.shape[1]:
+        if p.escape is not None and predators.values.shape[1] and predators.mask.any():
             rel = predators.values - obs.position[:, None, :]
             d_e, u_e = _units(rel)
             eps = forces.escape_gain(d_e, p.escape.force)
             cnt = predators.mask.sum(axis=1)
             f_e = -_masked_sum(eps[..., None] * u_e, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_f = np.zeros((n, 3))
-        if p.following is not None:
+        if p.following is not None and (mode == PASSIVE).any():
             speed, u_v = _units(obs.nbr_vel)
             fp = p.following
             eps = fp.k_f * np.log(fp.k_v * speed + fp.d_f)  # (4.6)

@@ -34,13 +34,25 @@ Vec = NDArray[np.float64]
 
 @dataclass
 class WorldState:
-    """Everything true at one instant."""
+    """Everything true at one instant. The swarm and the predator (last row) share one
+    ``PointMasses`` so that the physics steps them together."""
 
     t: float
-    mavs: PointMasses
-    predator: PointMasses  # one row
+    vehicles: PointMasses  # (N+1) rows: the MAVs, then the predator
     flying: NDArray[np.bool_]  # (N,) controlled and in the air
     obstacles: Obstacles
+
+    @property
+    def mavs(self) -> PointMasses:
+        """The swarm's rows (views)."""
+        v = self.vehicles
+        return PointMasses(v.p[:-1], v.v[:-1], v.a[:-1])
+
+    @property
+    def predator(self) -> PointMasses:
+        """The predator's row (views, shape (1,3))."""
+        v = self.vehicles
+        return PointMasses(v.p[-1:], v.v[-1:], v.a[-1:])
 
 
 class Sensing(Protocol):
@@ -170,9 +182,7 @@ class StatesSharing:
         if len(self.history) > self.lag + 1:
             self.history.pop(0)
         sent_p, sent_v = self.history[0]  # what arrives now was sent `lag` steps ago
-        tree = cKDTree(state.mavs.p)
-        dist, idx = tree.query(state.mavs.p, k=self.k + 1, distance_upper_bound=self.r_sense)
-        dist, idx = dist.reshape(n, -1)[:, 1:], idx.reshape(n, -1)[:, 1:]  # drop self
+        dist, idx = self._candidates(state.mavs.p)
         valid = idx < n
         idx_safe = np.where(valid, idx, 0)
         valid &= state.flying[idx_safe] & state.flying[:, None]
@@ -194,6 +204,25 @@ class StatesSharing:
         return SwarmObservation(position=gps, velocity=state.mavs.v, nbr_ids=ids, nbr_rel=rel,
                                 nbr_vel=nv, nbr_active_code=np.zeros(ids.shape, bool), predators=predators,
                                 obstacles=self._obstacles(state), reported=reported)
+
+    def _candidates(self, p: Vec) -> tuple[Vec, NDArray[np.int64]]:
+        """Up to ``k`` MAVs within the sensing radius of each MAV, in id order (a stable slot
+        per neighbour from step to step): distances and indices ``(N,K)``, index N = none.
+        Small swarms use the dense distance matrix; large ones a cKDTree (n log n)."""
+        n = len(p)
+        if n <= 256:
+            d = np.sqrt(np.einsum("ijk,ijk->ij", p[:, None] - p[None], p[:, None] - p[None]))
+            within = d < self.r_sense
+            np.fill_diagonal(within, False)
+            if within.sum(axis=1).max(initial=0) <= self.k:
+                width = max(int(within.sum(axis=1).max(initial=0)), 1)
+                order = np.argsort(~within, axis=1, kind="stable")[:, :width]
+                ok = np.take_along_axis(within, order, axis=1)
+                return np.where(ok, np.take_along_axis(d, order, axis=1), np.inf), np.where(ok, order, n)
+        dist, idx = cKDTree(p).query(p, k=self.k + 1, distance_upper_bound=self.r_sense)
+        dist, idx = dist.reshape(n, -1)[:, 1:], idx.reshape(n, -1)[:, 1:]  # drop self
+        order = np.argsort(idx, axis=1, kind="stable")  # id order; misses (index n) last
+        return np.take_along_axis(dist, order, axis=1), np.take_along_axis(idx, order, axis=1)
 
     def _track(self, t: float, ids: NDArray[np.int64], sent_p: Vec, gps: Vec) -> tuple[Vec, Vec]:
         rel = np.zeros(ids.shape + (3,))
@@ -242,8 +271,7 @@ class Simulation:
         self.obstacles = make_world(sc)
         n = spec.swarm.count
         self.state = WorldState(
-            t=0.0, mavs=PointMasses.at_rest(sc.initial_positions()),
-            predator=PointMasses.at_rest(np.asarray(spec.predator.start)[None]),
+            t=0.0, vehicles=PointMasses.at_rest(np.vstack([sc.initial_positions(), spec.predator.start])),
             flying=np.ones(n, dtype=bool), obstacles=self.obstacles)
         self.alive = np.ones(n, dtype=bool)
         self.failures = {f.mav: f.time for f in spec.faults.failures}
@@ -254,7 +282,13 @@ class Simulation:
         self.policy = make_predator_policy(sc, self.seed, self.physics_dt)
         self.mav_limits = spec.swarm.limits.build()
         self.pred_limits = spec.predator.limits.build()
-        self._row_limits = RowLimits.stack((self.mav_limits, n), (self.pred_limits, 1))
+        rows = RowLimits.stack((self.mav_limits, n), (self.pred_limits, 1))
+        k_p = rows.k_p.copy()
+        k_p[-1] = 0.0  # the predator tracks a velocity, not a position
+        self._row_limits = RowLimits(rows.v_max, rows.a_max, rows.j_max, rows.lag, k_p, rows.k_d)
+        self._buf = (np.zeros((n + 1, 3)), np.zeros((n + 1, 3)), np.zeros((n + 1, 3)))
+        self._active_rows = np.ones(n + 1, dtype=bool)
+        self._active_rows[:n] = self.alive  # a view would not follow reassignment: refreshed in _physics
         self._ref = (self.state.mavs.p.copy(), np.zeros((n, 3)), np.zeros((n, 3)), 0.0)
         self.nan_events = 0
 
@@ -278,31 +312,31 @@ class Simulation:
         for mav, t_fail in self.failures.items():
             if t >= t_fail:
                 self.alive[mav] = False
+                self._active_rows[mav] = False
+        veh = s.vehicles
+        n = len(veh.p) - 1
         flying = s.flying
-        v_des = self.policy.velocity(t, s.predator.p[0], s.predator.v[0], s.mavs.p[flying], s.mavs.v[flying])
-        v_des = np.nan_to_num(np.asarray(v_des, float))
-        # Swarm and predator step together: the predator is the last row, tracking a velocity.
-        both = PointMasses(np.vstack([s.mavs.p, s.predator.p]), np.vstack([s.mavs.v, s.predator.v]),
-                           np.vstack([s.mavs.a, s.predator.a]))
-        p_ref = np.vstack([p0 + v0 * tau + 0.5 * a * tau**2, s.predator.p])
-        v_ref = np.vstack([v0 + a * tau, v_des[None]])
-        a_ref = np.vstack([a, np.zeros((1, 3))])
-        k_p = self._row_limits.k_p.copy()
-        k_p[-1] = 0.0  # the predator follows its desired velocity only
-        limits = RowLimits(self._row_limits.v_max, self._row_limits.a_max, self._row_limits.j_max,
-                           self._row_limits.lag, k_p, self._row_limits.k_d)
-        both = track(both, p_ref, v_ref, a_ref, limits, self.physics_dt, active=np.append(self.alive, True))
-        n = len(s.mavs.p)
+        v_des = self.policy.velocity(t, veh.p[n], veh.v[n], veh.p[:n][flying], veh.v[:n][flying])
+        v_des = np.asarray(v_des, float)
+        if not np.isfinite(v_des).all():
+            v_des = np.zeros(3)
+        # The predator follows its desired velocity only (k_p = 0 on its row, set in __init__).
+        p_ref, v_ref, a_ref = self._buf
+        p_ref[:n] = p0 + v0 * tau + 0.5 * a * tau**2
+        p_ref[n] = veh.p[n]
+        v_ref[:n] = v0 + a * tau
+        v_ref[n] = v_des
+        a_ref[:n] = a
+        new = track(veh, p_ref, v_ref, a_ref, self._row_limits, self.physics_dt, active=self._active_rows)
         if self.sc.spec.swarm.dynamics == "ideal":
-            v = clip_norm(v_ref[:n] + a * self.physics_dt, self.mav_limits.v_max)
-            v = np.where(self.alive[:, None], v, both.v[:n])
-            both.p[:n] = np.where(self.alive[:, None], s.mavs.p + v * self.physics_dt, both.p[:n])
-            both.v[:n], both.a[:n] = v, np.where(self.alive[:, None], a, both.a[:n])
-        s.mavs = PointMasses(both.p[:n], both.v[:n], both.a[:n])
-        s.predator = PointMasses(both.p[n:], both.v[n:], both.a[n:])
-        landed = s.mavs.p[:, 2] <= 0.0
-        s.mavs.p[landed, 2] = 0.0
-        s.mavs.v[landed] = 0.0
+            alive = self.alive[:, None]
+            vi = np.where(alive, clip_norm(v_ref[:n] + a * self.physics_dt, self.mav_limits.v_max), new.v[:n])
+            new.p[:n] = np.where(alive, veh.p[:n] + vi * self.physics_dt, new.p[:n])
+            new.v[:n], new.a[:n] = vi, np.where(alive, a, new.a[:n])
+        s.vehicles = new
+        landed = new.p[:n, 2] <= 0.0
+        new.p[:n][landed, 2] = 0.0
+        new.v[:n][landed] = 0.0
         s.flying = self.alive & ~landed
         s.t = t + self.physics_dt
 

@@ -44,5 +44,5 @@ params_override:
   escape:
     delta_min_speed: 0.2
 rates:
-  physics: 50.0
+  physics: 20.0
   control: 10.0
