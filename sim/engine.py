@@ -16,6 +16,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
 from tqdm import tqdm
 
 from controller.escape import ObstacleClustering
@@ -211,9 +212,13 @@ class StatesSharing:
         Small swarms use the dense distance matrix; large ones a cKDTree (n log n)."""
         n = len(p)
         if n <= 256:
-            d = np.sqrt(np.einsum("ijk,ijk->ij", p[:, None] - p[None], p[:, None] - p[None]))
+            d = cdist(p, p)
             within = d < self.r_sense
             np.fill_diagonal(within, False)
+            off = ~np.eye(n, dtype=bool)
+            if n - 1 <= self.k and within[off].all():  # everyone within range of everyone
+                idx = np.broadcast_to(np.arange(n), (n, n))[off].reshape(n, n - 1)
+                return d[off].reshape(n, n - 1), idx
             if within.sum(axis=1).max(initial=0) <= self.k:
                 width = max(int(within.sum(axis=1).max(initial=0)), 1)
                 order = np.argsort(~within, axis=1, kind="stable")[:, :width]
