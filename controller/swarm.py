@@ -167,6 +167,19 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     if mem.prev_ids.shape == obs.nbr_ids.shape and np.array_equal(mem.prev_ids, obs.nbr_ids):
         found = (obs.nbr_ids >= 0).ravel()  # same neighbours in the same slots as last step
         prev_v = mem.prev_vel
+    elif max(obs.nbr_ids.max(), mem.prev_ids.max()) < 512:
+        # Small id space: scatter last step's velocities into an (agent, id) table, gather.
+        width = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 1
+        rows = np.broadcast_to(np.arange(n)[:, None], mem.prev_ids.shape)
+        ok = mem.prev_ids >= 0
+        table = np.zeros((n, width, 3))
+        seen = np.zeros((n, width), dtype=bool)
+        table[rows[ok], mem.prev_ids[ok]] = mem.prev_vel[ok]
+        seen[rows[ok], mem.prev_ids[ok]] = True
+        cur = np.maximum(obs.nbr_ids, 0)
+        rows_now = np.arange(n)[:, None]
+        found = (seen[rows_now, cur] & (obs.nbr_ids >= 0)).ravel()
+        prev_v = table[rows_now, cur]
     else:
         # Match each current neighbour id with the same id in that agent's previous row.
         big = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 2
