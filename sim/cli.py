@@ -80,6 +80,29 @@ def _sim_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _decode(args: argparse.Namespace) -> int:
+    from uvdar.camera import load
+    from uvdar.decode import DecoderParams, UvdarDecoder
+    from uvdar.io import decode_file, open_source
+    from uvdar.markers import load_codes, load_layout
+
+    camera = load(args.camera)
+    layout = load_layout(args.markers)
+    source = open_source(args.input, args.topic)
+    fps = args.fps or source.fps
+    if fps is None and source.kind != "rosbag":
+        raise ValueError(f"{args.input}: the input has no timing: give --fps")
+    codes = load_codes(args.codes, bit_rate=fps or 60.0)
+    decoder = UvdarDecoder(camera, layout, codes, fps or 60.0,
+                           DecoderParams(detector=args.detector, threshold=args.threshold))
+    summary = decode_file(source, decoder, Path(args.out), fps, camera_name=args.camera_name,
+                          video=Path(args.video) if args.video else None, progress=not args.quiet)
+    print(f"decoded {summary.frames} frames of {args.input}: {summary.rows} target rows -> {args.out}")
+    for frame, missing in summary.gaps:
+        print(f"gap before frame {frame}: {missing:.3f} s of frames missing")
+    return 0
+
+
 def _scenarios(args: argparse.Namespace) -> int:
     from synth_data.scenario import builtin_scenarios, load_scenario
 
@@ -104,6 +127,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="FFV1 video per camera (default) or a PNG folder per camera")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_render_uv)
+
+    p = sub.add_parser("decode", help="decode recorded UV video into target positions",
+                       description="Find, track and identify blinking UV markers and estimate each "
+                                   "target's relative position with a covariance.")
+    p.add_argument("input", help="video file, image folder, or ROS1/ROS2 bag")
+    p.add_argument("--camera", required=True,
+                   help="calibration (OCamCalib calib_results*.txt or camera YAML)")
+    p.add_argument("--markers", required=True, help="LED layout file (uvdar_core format)")
+    p.add_argument("--codes", required=True, help="code file (bit sequences or frequencies)")
+    p.add_argument("--fps", type=float, default=None, help="frame rate when the input has no timing")
+    p.add_argument("--topic", default=None, help="image topic of a ROS bag")
+    p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument("--video", default=None, help="annotated output video (mp4)")
+    p.add_argument("--detector", choices=["blobs", "fast"], default="blobs",
+                   help="connected components (default) or the real system's FAST-like ring test")
+    p.add_argument("--threshold", type=int, default=50, help="marker threshold, DN")
+    p.add_argument("--camera-name", default="camera", help="value of the CSV's camera column")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_decode)
 
     p = sub.add_parser("scenarios", help="list the built-in rendering scenarios",
                        description="List the built-in rendering scenarios.")

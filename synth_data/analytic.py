@@ -83,6 +83,8 @@ class LedGeometry:
     uv: Vec  # (f,t,n,2) px, NaN where not imaged
     on: NDArray[np.bool_]  # (f,t,n)
     facing: NDArray[np.bool_]  # (f,t,n) the emission cone faces the camera
+    cos_a: Vec  # (f,t,n) cosine between each LED's axis and its line of sight to the camera
+    dist: Vec  # (f,t,n) m, camera to LED
     flux: Vec  # (f,t,n) DN per sub-sample instant if nothing occludes (slot 0 is mid-exposure)
     centres: Vec  # (f,t,m,3) m, the targets' hubs
 
@@ -205,8 +207,8 @@ class AnalyticRenderer:
         cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
         flux = (s.led_flux * s.exposure_ms / s.subsamples) * cone / np.maximum(dist, 1e-3) ** 2
         flux = np.where(on & facing & np.isfinite(uv[..., 0]), flux, 0.0)
-        return LedGeometry(pos=pos, xyz=xyz, uv=uv, on=on, facing=facing, flux=flux,
-                           centres=centres.reshape(n_f, n_t, -1, 3))
+        return LedGeometry(pos=pos, xyz=xyz, uv=uv, on=on, facing=facing, cos_a=cos_a, dist=dist,
+                           flux=flux, centres=centres.reshape(n_f, n_t, -1, 3))
 
     def led_truths(self, times: Vec, geo: LedGeometry, visible: NDArray[np.bool_]) -> list[LedTruth]:
         """Per frame truth from the geometry and a ``(f, n)`` visibility."""

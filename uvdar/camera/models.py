@@ -254,9 +254,13 @@ class OCamCamera(CameraModel):
     def _unproject(self, pixels: Vec) -> tuple[Vec, NDArray[np.bool_]]:
         target = pixels
         uv = pixels.copy()
-        for _ in range(4):  # uv' <- uv' + (uv - world2cam(cam2world(uv')))
-            uv = uv + (target - self._project(self._cam2world(uv))[0])
         ray = self._cam2world(uv)
+        for _ in range(6):  # uv' <- uv' + (uv - world2cam(cam2world(uv'))) until below 1e-6 px
+            step = target - self._project(ray)[0]
+            if not np.nanmax(np.abs(step), initial=0.0) > 1e-6:
+                break
+            uv = uv + step
+            ray = self._cam2world(uv)
         return ray, np.isfinite(ray).all(axis=1)
 
     def _cam2world(self, pixels: Vec) -> Vec:
