@@ -92,7 +92,7 @@ def _decode(args: argparse.Namespace) -> int:
     fps = args.fps or source.fps
     if fps is None and source.kind != "rosbag":
         raise ValueError(f"{args.input}: the input has no timing: give --fps")
-    codes = load_codes(args.codes, bit_rate=fps or 60.0)
+    codes = load_codes(args.codes, bit_rate=args.bit_rate or fps or 60.0)
     decoder = UvdarDecoder(camera, layout, codes, fps or 60.0,
                            DecoderParams(detector=args.detector, threshold=args.threshold))
     summary = decode_file(source, decoder, Path(args.out), fps, camera_name=args.camera_name,
@@ -138,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--codes", required=True, help="code file (bit sequences or frequencies)")
     p.add_argument("--fps", type=float, default=None, help="frame rate when the input has no timing")
     p.add_argument("--topic", default=None, help="image topic of a ROS bag")
+    p.add_argument("--bit-rate", type=float, default=None,
+                   help="bits per second of the codes (default: the frame rate, as in uvdar_core)")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--video", default=None, help="annotated output video (mp4)")
     p.add_argument("--detector", choices=["blobs", "fast"], default="blobs",

@@ -57,6 +57,38 @@ class DecoderParams:
     tracker: TrackerParams = TrackerParams()
 
 
+def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
+    """Fuse the cameras of a rig: each camera's estimates to the body frame
+    (p_b = R p_c + t, C_b = R C_c R'), then one information-weighted estimate per target
+    (C = (sum C_i^-1)^-1, p = C sum C_i^-1 p_i). Frame and time from the first camera."""
+    by_target: dict[int, list[tuple[Vec, Vec, int, int]]] = {}
+    first = next(iter(estimates.values()))
+    for name, est in estimates.items():
+        cam = rig[name]
+        R, t = cam.R_body_cam, cam.t_body_cam
+        for k in range(len(est)):
+            p = R @ est.position[k] + t
+            C = R @ est.covariance[k] @ R.T
+            by_target.setdefault(int(est.target[k]), []).append((p, C, int(est.n_markers[k]),
+                                                                 int(est.code[k])))
+    targets, pos, cov, count, code = [], [], [], [], []
+    for target, parts in sorted(by_target.items()):
+        info = sum(np.linalg.inv(C) for _, C, _, _ in parts)
+        C = np.linalg.inv(info)
+        p = C @ sum(np.linalg.solve(Ci, pi) for pi, Ci, _, _ in parts)
+        targets.append(target)
+        pos.append(p)
+        cov.append(C)
+        count.append(sum(n for _, _, n, _ in parts))
+        code.append(max(parts, key=lambda x: x[2])[3])
+    n = len(targets)
+    return TargetEstimates(frame=first.frame, t=first.t, target=np.asarray(targets, dtype=np.int64),
+                           position=np.asarray(pos).reshape(n, 3),
+                           covariance=np.asarray(cov).reshape(n, 3, 3),
+                           n_markers=np.asarray(count, dtype=np.int64),
+                           code=np.asarray(code, dtype=np.int64))
+
+
 class UvdarDecoder:
     """Decodes the frames of one camera, in order."""
 

@@ -89,9 +89,15 @@ def open_source(path: str | Path, topic: str | None = None) -> FrameSource:
 def _bag_frames(path: Path, topic: str) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
     try:
         from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
     except ImportError as exc:  # pragma: no cover - a dependency of the project
         raise ImportError("reading ROS bags needs 'rosbags' (pip install rosbags)") from exc
-    with AnyReader([path]) as reader:
+    reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+    try:
+        reader.open()
+    except Exception as exc:  # noqa: BLE001 - rosbags raises several of its own
+        raise ValueError(f"{path}: not a readable ROS bag ({exc})") from None
+    try:
         conns = [c for c in reader.connections if c.topic == topic]
         if not conns:
             raise ValueError(f"{path}: no topic '{topic}' (topics: "
@@ -103,6 +109,8 @@ def _bag_frames(path: Path, topic: str) -> Iterator[tuple[float | None, NDArray[
             yield stamp * 1e-9, _image_message(msg)
         if empty:
             raise ValueError(f"{path}: topic '{topic}' holds no messages")
+    finally:
+        reader.close()
 
 
 def _image_message(msg) -> NDArray[np.uint8]:

@@ -107,17 +107,31 @@ class CodeMatcher(Protocol):
 
 
 class SequenceMatcher:
-    """Cyclic matching of the last L bits against every rotation of every code (L = code length)."""
+    """Cyclic matching of the last L frames' bits against every rotation of every code.
 
-    def __init__(self, codes: CodeSet, max_errors: int = 1) -> None:
+    L is one code period in frames: the code length times ``fps / codes.bit_rate`` (a camera
+    faster than the LEDs' bit rate sees each bit on several frames), which must be a whole
+    number of frames.
+    """
+
+    def __init__(self, codes: CodeSet, max_errors: int = 1, fps: float | None = None) -> None:
         if codes.bits is None:
             raise ValueError("SequenceMatcher needs bit-sequence codes")
         lengths = {len(b) for b in codes.bits}
         if len(lengths) != 1:
             raise ValueError("all codes of a set must have the same length")
-        self.length = lengths.pop()
-        self.max_errors = max_errors
-        rot = [np.roll(np.asarray(b, float) * 2 - 1, -k) for b in codes.bits for k in range(self.length)]
+        bits_len = lengths.pop()
+        ratio = 1.0 if fps is None else fps / codes.bit_rate
+        period = bits_len * ratio
+        if abs(period - round(period)) > 1e-6 or ratio < 1 - 1e-9:
+            raise ValueError(f"a code period of {bits_len} bits at {codes.bit_rate} bit/s is "
+                             f"{period:.3f} frames at {fps} fps: it must be a whole number, at "
+                             "least one frame per bit")
+        self.length = int(round(period))
+        self.max_errors = int(np.ceil(max_errors * ratio))
+        frame_bit = (np.arange(self.length) / ratio).astype(int)  # the bit each frame sees
+        sampled = [np.asarray(b, float)[frame_bit] for b in codes.bits]
+        rot = [np.roll(b * 2 - 1, -k) for b in sampled for k in range(self.length)]
         self._rotations = np.stack(rot)  # (codes * L, L) in {-1, +1}
         self._code_of = np.repeat(np.arange(len(codes.bits)), self.length)
 
@@ -179,5 +193,5 @@ class FrequencyMatcher:
 def make_matcher(codes: CodeSet, fps: float, max_errors: int = 1) -> CodeMatcher:
     """The matcher for a code set's kind."""
     if codes.bits is not None:
-        return SequenceMatcher(codes, max_errors)
+        return SequenceMatcher(codes, max_errors, fps)
     return FrequencyMatcher(codes, fps)

@@ -1,0 +1,172 @@
+"""UVDAR decoding: detectors, tracking through blinking, code identification, pose, end to end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synth_data.analytic import AnalyticRenderer
+from synth_data.scenario import load_scenario
+from synth_data.uvdar_style import UvdarStyleRenderer, disc_size
+from uvdar.decode import DecoderParams, UvdarDecoder
+from uvdar.detect import Blobs, detect_blobs, detect_fast_ring
+from uvdar.markers import CodeSet, load_codes, load_layout
+from uvdar.pose import SpreadModel, estimate_position
+from uvdar.track import FrequencyMatcher, MarkerTracker, SequenceMatcher
+
+
+def frame_with(points, size=(480, 752), background=40):
+    img = np.full(size, background, np.uint8)
+    for (u, v), r in points:
+        if r == 0:
+            img[v, u] = 255
+        else:
+            yy, xx = np.ogrid[: size[0], : size[1]]
+            img[(xx - u) ** 2 + (yy - v) ** 2 <= r * r] = 255
+    return img
+
+
+@pytest.mark.parametrize("detector", [detect_blobs, detect_fast_ring])
+def test_single_pixel_points(detector):
+    img = frame_with([((100, 50), 0), ((400, 300), 0), ((700, 470), 0)])
+    found = detector(img, threshold=100)
+    assert len(found) == 3
+    np.testing.assert_allclose(sorted(found.uv.tolist()), [[100, 50], [400, 300], [700, 470]], atol=1e-6)
+
+
+def test_large_blobs_need_the_component_detector_and_the_sun_is_rejected():
+    img = frame_with([((200, 200), 6), ((500, 100), 20)])  # a close LED and the sun
+    blobs = detect_blobs(img, threshold=100, max_area=400)
+    assert len(blobs) == 1 and np.allclose(blobs.uv[0], [200, 200], atol=1e-6)
+    assert len(detect_fast_ring(img, threshold=100)) == 0  # the ring lies inside the blob
+
+
+def test_detectors_agree_with_truth_on_rendered_frames():
+    sc = load_scenario("hover-3")
+    frames = AnalyticRenderer(sc.scene, sc.scene.rig["left"], sc.sensor).render_batch(np.arange(60) / 60)
+    gaps = []
+    for f in frames:
+        found = detect_blobs(f.image)
+        truth = f.truth.uv[f.truth.on & f.truth.visible]
+        if len(found) and len(truth):
+            gaps.extend(np.linalg.norm(found.uv[:, None] - truth[None], axis=2).min(axis=1))
+    assert len(gaps) > 100 and np.median(gaps) < 0.3
+
+
+def test_tracks_keep_dark_leds_and_record_their_bits():
+    code = np.array([1, 1, 0, 1, 0, 0, 1, 0], bool)
+    tracker = MarkerTracker()
+    for k in range(24):
+        uv = np.array([[100.0 + 0.8 * k, 200.0]]) if code[k % 8] else np.zeros((0, 2))
+        tracker.update(k, Blobs(uv, np.ones(len(uv)), np.ones(len(uv), dtype=np.int64)))
+    assert len(tracker.tracks) == 1
+    np.testing.assert_array_equal(tracker.tracks[0].bits[-8:], np.roll(code, -(24 % 8)).astype(int))
+
+
+def test_cyclic_matching_identifies_every_code_from_any_phase_with_one_error():
+    codes = load_codes()
+    matcher = SequenceMatcher(codes, max_errors=1)
+    rng = np.random.default_rng(0)
+    histories, expected = [], []
+    for i, bits in enumerate(codes.bits):
+        for shift in (0, 5, 11):
+            h = np.roll(bits.astype(int), -shift)
+            h[rng.integers(len(h))] ^= 1  # one bit error
+            histories.append(list(h))
+            expected.append(i)
+    found, errors = matcher.match(histories)
+    np.testing.assert_array_equal(found, expected)
+    assert errors.max() == 1
+
+
+def test_frequencies_at_60_fps():
+    codes = load_codes(load_codes.__defaults__[0].parent / "frequencies_2020.txt")
+    matcher = FrequencyMatcher(codes, fps=60.0)
+    t = (np.arange(60) + 0.5) / 60.0
+    histories = [list(codes.is_on(k, t).astype(int)) for k in range(len(codes))]
+    found, _ = matcher.match(histories)
+    np.testing.assert_array_equal(found, np.arange(len(codes)))
+
+
+def test_single_marker_gives_a_bearing_with_long_range_covariance():
+    model = SpreadModel.from_layout(load_layout())
+    est = estimate_position(np.array([[0.0, 0.0, 1.0]]), model)
+    eig = np.linalg.eigvalsh(est.covariance)
+    assert eig[-1] > 100 * eig[0]  # long along the bearing, tight across it
+    np.testing.assert_allclose(est.position / np.linalg.norm(est.position), [0, 0, 1])
+
+
+def decode_run(renderer_cls, threshold):
+    sc = load_scenario("hover-3")
+    scene, book = sc.scene, sc.scene.codebook
+    ok = bad = 0
+    rel = []
+    for cam in scene.rig:
+        frames = renderer_cls(scene, cam, sc.sensor).render_batch(sc.frame_times)
+        dec = UvdarDecoder(cam.model, scene.targets[0].layout, book.codes, sc.fps,
+                           DecoderParams(threshold=threshold))
+        for k, f in enumerate(frames):
+            est = dec.process(f.image, k, f.t)
+            for j in range(len(est)):
+                shown = f.truth.code == est.code[j]
+                if not shown.any():
+                    bad += 1
+                    continue
+                ok += 1
+                centre = f.truth.xyz[shown].mean(axis=0)
+                r = np.linalg.norm(centre)
+                if 3.0 <= r <= 12.0:
+                    rel.append(np.linalg.norm(est.position[j] - centre) / r)
+    return ok, bad, np.asarray(rel)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("renderer", "threshold"), [(AnalyticRenderer, 50), (UvdarStyleRenderer, 100)],
+                         ids=["analytic", "uvdar-style"])
+def test_hover3_decodes_to_the_accuracy_of_the_issue(renderer, threshold):
+    ok, bad, rel = decode_run(renderer, threshold)
+    assert ok > 1500
+    assert ok / (ok + bad) >= 0.99  # code identification
+    assert np.median(rel) <= 0.15 and len(rel) > 1000  # median position error, 3-12 m
+
+
+def test_uvdar_style_disc_size_formula():
+    assert disc_size(np.array([1.0]), np.array([1.0]))[0] == round(1.3398 + 31.4704 / 1.0154**2)
+    assert disc_size(np.array([-0.5]), np.array([1.0]))[0] == 0
+
+
+def test_frame_size_must_match_the_calibration():
+    sc = load_scenario("hover-3")
+    cam = sc.scene.rig["left"].model
+    dec = UvdarDecoder(cam, load_layout(), CodeSet(frequency=np.array([10.0, 15.0])), 60.0)
+    with pytest.raises(ValueError, match="does not match the calibration"):
+        dec.process(np.zeros((100, 100), np.uint8), 0, 0.0)
+
+
+def test_camera_faster_than_the_bit_rate():
+    codes = CodeSet(bits=load_codes().bits, bit_rate=30.0)
+    matcher = SequenceMatcher(codes, max_errors=1, fps=60.0)  # each bit on two frames
+    assert matcher.length == 36
+    t = (np.arange(36) + 0.5 + 7) / 60.0
+    found, _ = matcher.match([list(codes.is_on(k, t).astype(int)) for k in range(len(codes))])
+    np.testing.assert_array_equal(found, np.arange(len(codes)))
+    with pytest.raises(ValueError, match="whole number"):
+        SequenceMatcher(CodeSet(bits=load_codes().bits, bit_rate=50.0), fps=60.0)  # 21.6 frames
+
+
+def test_rig_fusion_weights_by_information():
+    from uvdar.camera import default_rig
+    from uvdar.decode import TargetEstimates, fuse_rig
+
+    rig = default_rig()
+    body = np.array([0.0, 5.0, 0.0])
+    left = rig["left"].body_to_camera(body[None])[0]
+    right_cam = rig["right"]
+    precise, vague = np.eye(3) * 0.01, np.eye(3) * 4.0
+    est_l = TargetEstimates(0, 0.0, np.array([1]), left[None], precise[None], np.array([2]), np.array([1]))
+    est_r = TargetEstimates(0, 0.0, np.array([1]), (right_cam.body_to_camera(body[None] + 1.0))[None][0],
+                            vague[None], np.array([1]), np.array([1]))
+    fused = fuse_rig({"left": est_l, "right": est_r}, rig)
+    assert len(fused) == 1 and fused.n_markers[0] == 3
+    assert np.linalg.norm(fused.position[0] - body) < 0.02  # dominated by the precise camera
+    assert fused.covariance[0, 0, 0] < 0.01
