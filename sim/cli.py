@@ -93,8 +93,19 @@ def _decode(args: argparse.Namespace) -> int:
     if fps is None and source.kind != "rosbag":
         raise ValueError(f"{args.input}: the input has no timing: give --fps")
     codes = load_codes(args.codes, bit_rate=args.bit_rate or fps or 60.0)
+    mask = None
+    if args.mask:
+        import cv2
+
+        mask_img = cv2.imread(args.mask, cv2.IMREAD_GRAYSCALE)
+        if mask_img is None:
+            raise ValueError(f"{args.mask}: not a readable mask image")
+        if mask_img.shape != (camera.height, camera.width):
+            raise ValueError(f"{args.mask}: mask of {mask_img.shape[1]}x{mask_img.shape[0]} px does not "
+                             f"match the calibration's {camera.width}x{camera.height}")
+        mask = mask_img > 0
     decoder = UvdarDecoder(camera, layout, codes, fps or 60.0,
-                           DecoderParams(detector=args.detector, threshold=args.threshold))
+                           DecoderParams(detector=args.detector, threshold=args.threshold), mask=mask)
     summary = decode_file(source, decoder, Path(args.out), fps, camera_name=args.camera_name,
                           video=Path(args.video) if args.video else None, progress=not args.quiet)
     print(f"decoded {summary.frames} frames of {args.input}: {summary.rows} target rows -> {args.out}")
@@ -146,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="connected components (default) or the real system's FAST-like ring test")
     p.add_argument("--threshold", type=int, default=50, help="marker threshold, DN")
     p.add_argument("--camera-name", default="camera", help="value of the CSV's camera column")
+    p.add_argument("--mask", default=None,
+                   help="image of the camera's size: markers only where it is non-zero")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_decode)
 

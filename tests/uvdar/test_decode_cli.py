@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 
 import cv2
+import numpy as np
 import pytest
 
 from sim.cli import main
@@ -119,3 +120,11 @@ def test_calibration_size_mismatch(rendered, tmp_path, capsys):
     assert decode([str(small), "--fps", "60", "--out", str(tmp_path / "o.csv")]) == 2
     assert "does not match the calibration" in capsys.readouterr().err
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_mask_hides_part_of_the_image(rendered, tmp_path):
+    mask = np.zeros((480, 752), np.uint8)  # everything masked: nothing decoded
+    cv2.imwrite(str(tmp_path / "mask.png"), mask)
+    assert decode([str(rendered / "png" / "left"), "--fps", "60", "--out", str(tmp_path / "m.csv"),
+                   "--mask", str(tmp_path / "mask.png")]) == 0
+    assert len(read(tmp_path / "m.csv")) == 1  # the header only
