@@ -115,12 +115,20 @@ def _norm(v: Vec) -> Vec:
     return np.sqrt(np.einsum("...i,...i->...", v, v))
 
 
+def _wsum(weights: Vec, values: Vec) -> Vec:
+    """sum_k weights[n,k] values[n,k,:] -> (N,3), as a batched matrix product."""
+    return np.matmul(weights[:, None, :], values)[:, 0, :]
+
+
 def _masked_sum(values: Vec, mask: Mask) -> Vec:
-    return np.einsum("nk,nki->ni", mask.astype(np.float64), values)
+    return _wsum(mask.astype(np.float64), values)
 
 
 def _units(v: Vec, tol: Vec | float = 0.0) -> tuple[Vec, Vec]:
+    """Norms and unit vectors over the last axis; a vector of norm <= tol stays zero."""
     norms = _norm(v)
+    if np.ndim(tol) == 0 and tol == 0.0:
+        return norms, v / np.maximum(norms, 1e-300)[..., None]  # a zero vector stays zero
     tol_arr = np.asarray(tol)
     has = norms > (tol_arr[..., None] if tol_arr.ndim and tol_arr.ndim < norms.ndim else tol_arr)
     safe = np.where(has, norms, 1.0)
@@ -299,9 +307,9 @@ class SwarmController:
         # Per-neighbour gains times the mask, then one weighted sum over neighbours each.
         w_c = np.where(near, forces.cohesion_gain(dist, coh), 0.0)
         w_s = np.where(near, forces.separation_gain(dist, sep), 0.0)
-        f_c = np.einsum("nk,nki->ni", w_c, unit) * inv_count  # (2.3)
-        f_s = -np.einsum("nk,nki->ni", w_s, unit)  # (2.10)
-        f_a = p.alignment_k_a * np.einsum("nk,nki->ni", near.astype(np.float64), obs.nbr_vel) * inv_count
+        f_c = _wsum(w_c, unit) * inv_count  # (2.3)
+        f_s = -_wsum(w_s, unit)  # (2.10)
+        f_a = p.alignment_k_a * _wsum(near.astype(np.float64), obs.nbr_vel) * inv_count  # (2.16)
         f_o = np.zeros((n, 3))
         if p.obstacle is not None and obs.obstacles.values.shape[1]:
             po = p.obstacle
