@@ -13,12 +13,11 @@ Run: ``python benchmarks/bench_obstacles.py [--out FILE]``
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import write_result
 
 from controller import forces
 from controller.escape import AgentState, desired_position
@@ -93,11 +92,8 @@ def main(argv: list[str] | None = None) -> int:
                 lambda: forces.obstacle(nearest_per_cluster(pts, 0.5, REL), v, PARAMS)),
         },
         "closest_to_pole_m": {"per_point": fly(False), "per_cluster": fly(True)},
-        "machine": platform.machine(),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_result(args.out, result)
     return 0
 
 

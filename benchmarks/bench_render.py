@@ -22,14 +22,12 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import write_result  # noqa: E402
 
 from synth_data import scene as sc  # noqa: E402
 from synth_data.analytic import AnalyticRenderer, SensorParams  # noqa: E402
@@ -104,14 +102,9 @@ def main(argv: list[str] | None = None) -> int:
         "resolution": [752, 480],
         "cores": 1,
         "pinned_core": core,
-        "machine": {"processor": platform.processor() or platform.machine(),
-                    "cpus_visible": os.cpu_count(), "python": sys.version.split()[0],
-                    "numpy": np.__version__, "opencv": cv2.__version__},
         "quick": args.quick,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_result(args.out, result)
     return 0
 
 

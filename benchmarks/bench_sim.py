@@ -11,12 +11,11 @@ Run: ``python benchmarks/bench_sim.py [--quick] [--out FILE]``
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import write_result
 
 from sim.engine import Simulation
 from sim.scenario import load_sim_scenario, parse
@@ -54,10 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         sizes = [(10, 10.0), (100, 5.0), (1000, 1.0)]
     rows = [timed(swarm_scenario(n, d)) for n, d in sizes]
     matlab = timed(load_sim_scenario("matlab-50"))
-    result = {"scaling": rows, "matlab_50": matlab, "machine": platform.machine(), "quick": args.quick}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    result = {"scaling": rows, "matlab_50": matlab, "quick": args.quick}
+    write_result(args.out, result)
     return 0
 
 

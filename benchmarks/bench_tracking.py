@@ -18,13 +18,11 @@ Run: ``python benchmarks/bench_tracking.py [--quick] [--out FILE]``
 from __future__ import annotations
 
 import argparse
-import json
-import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import write_result
 from tqdm import tqdm
 
 from controller.escape import velocity_variance
@@ -150,11 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     n, duration = (20, 30.0) if args.quick else (100, 60.0)
     result = run(n, duration, args.seed, TrackerParams(q=args.q, gate=None))
-    result.update(seed=args.seed, quick=args.quick, machine=platform.processor() or platform.machine(),
-                  python=sys.version.split()[0], numpy=np.__version__)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    result.update(seed=args.seed, quick=args.quick)
+    write_result(args.out, result)
     return 0
 
 

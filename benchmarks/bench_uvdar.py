@@ -20,13 +20,12 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from _common import write_result  # noqa: E402
 
 from synth_data import scene as sc  # noqa: E402
 from synth_data.analytic import AnalyticRenderer, SensorParams  # noqa: E402
@@ -145,10 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     plot(results, args.out.with_suffix(".png"))
     for r in results:
         r.pop("_errors")
-    out = {"results": results, "machine": platform.machine(), "quick": args.quick,
+    out = {"results": results, "quick": args.quick,
            "thesis_mean_error_m": 1.35}
-    args.out.write_text(json.dumps(out, indent=2) + "\n")
-    print(json.dumps(out, indent=2))
+    write_result(args.out, out)
     return 0
 
 

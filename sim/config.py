@@ -16,19 +16,13 @@ from pathlib import Path
 import yaml
 
 from controller.params import SwarmParams
+from synth_data.spec import read_mapping
 
 
 def load_swarm_params(path: str | Path) -> SwarmParams:
     """Read a parameter YAML; raises ValueError naming the file and the bad key or value."""
     p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"{p}: no such parameter file")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError:
-        raise ValueError(f"{p}: invalid YAML") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{p}: a parameter file must be a mapping")
+    data = read_mapping(p, "parameter file")
     data = dict(data)
     try:
         base = SwarmParams.preset(data.pop("preset")) if "preset" in data else None

@@ -11,10 +11,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     NonNegativeFloat,
     PositiveFloat,
@@ -25,16 +22,13 @@ from pydantic import (
 from controller.params import SwarmParams
 from sim.comm import ChannelParams
 from sim.dynamics import Limits
+from synth_data.spec import OneOf, Strict, format_error, read_mapping
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
 Vec3 = tuple[float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class LimitsSpec(_Strict):
+class LimitsSpec(Strict):
     v_max: PositiveFloat = 2.0  # m/s: the MPC tracker's constraint in the thesis' swarm runs
     a_max: PositiveFloat = 3.0
     j_max: PositiveFloat = 20.0
@@ -47,7 +41,7 @@ class LimitsSpec(_Strict):
         return Limits(**self.model_dump())
 
 
-class SwarmSpec(_Strict):
+class SwarmSpec(Strict):
     count: int = Field(ge=1)
     formation: Literal["grid", "random"] = "grid"
     spacing: PositiveFloat = 4.0  # m
@@ -59,42 +53,35 @@ class SwarmSpec(_Strict):
     dynamics: Literal["point-mass", "ideal"] = "point-mass"
 
 
-class CentreSpec(_Strict):
+class CentreSpec(Strict):
     speed: PositiveFloat = 3.0
 
 
-class HuntSpec(_Strict):
+class HuntSpec(Strict):
     speed: PositiveFloat = 4.0
     law: Literal["pursuit", "pn"] = "pursuit"
     lead: NonNegativeFloat = 0.5
 
 
-class WaypointSpec(_Strict):
+class WaypointSpec(Strict):
     points: list[Vec3] = Field(min_length=1)
     speed: PositiveFloat = 3.0
 
 
-class ChaseSpec(_Strict):
+class ChaseSpec(Strict):
     speed: tuple[PositiveFloat, PositiveFloat] = (1.5, 4.0)
     chase_time: tuple[PositiveFloat, PositiveFloat] = (5.0, 20.0)
     pause_time: tuple[PositiveFloat, PositiveFloat] = (2.0, 8.0)
 
 
-class BehaviourSpec(_Strict):
+class BehaviourSpec(OneOf):
     centre: CentreSpec | None = None
     hunt: HuntSpec | None = None
     waypoints: WaypointSpec | None = None
     chase: ChaseSpec | None = None
 
-    @model_validator(mode="after")
-    def _one(self) -> BehaviourSpec:
-        given = [k for k in ("centre", "hunt", "waypoints", "chase") if getattr(self, k)]
-        if len(given) != 1:
-            raise ValueError(f"give exactly one of centre, hunt, waypoints, chase (got {given})")
-        return self
 
-
-class PredatorSpec(_Strict):
+class PredatorSpec(Strict):
     start: Vec3
     start_time: NonNegativeFloat = 0.0  # s, hovers until then
     stop_time: PositiveFloat | None = None  # s, hovers from then on
@@ -104,47 +91,47 @@ class PredatorSpec(_Strict):
     detection_range: PositiveFloat = 100.0  # m, states sharing of its position
 
 
-class WorldSpec(_Strict):
+class WorldSpec(Strict):
     type: Literal["none", "forest", "house", "random"] = "none"
     seed: int = 0
     density: PositiveFloat = 0.01  # trees per m^2 (forest)
     offset: tuple[float, float] = (0.0, 0.0)  # m (house)
 
 
-class CommSpec(_Strict):
+class CommSpec(Strict):
     latency: NonNegativeFloat = 0.05
     loss: float = Field(0.0, ge=0, le=1)
     range: PositiveFloat = 100.0
 
 
-class LossBurst(_Strict):
+class LossBurst(Strict):
     start: NonNegativeFloat
     end: PositiveFloat
 
 
-class MavFailure(_Strict):
+class MavFailure(Strict):
     mav: int = Field(ge=0)
     time: NonNegativeFloat
 
 
-class SensorDropout(_Strict):
+class SensorDropout(Strict):
     mav: int = Field(ge=0)
     start: NonNegativeFloat
     end: PositiveFloat
 
 
-class FaultsSpec(_Strict):
+class FaultsSpec(Strict):
     loss_bursts: list[LossBurst] = []
     failures: list[MavFailure] = []
     dropouts: list[SensorDropout] = []
 
 
-class RatesSpec(_Strict):
+class RatesSpec(Strict):
     physics: PositiveFloat = 50.0  # Hz
     control: PositiveFloat = 10.0  # Hz
 
 
-class SimScenarioSpec(_Strict):
+class SimScenarioSpec(Strict):
     name: str
     description: str = ""
     table: str = ""  # the thesis table this scenario reproduces
@@ -220,17 +207,6 @@ def builtin_scenarios() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.yaml"))
 
 
-def _format(exc: ValidationError) -> str:
-    err = exc.errors()[0]
-    where = ".".join(str(x) for x in err["loc"])
-    if err["type"] == "extra_forbidden":
-        return f"unknown key '{where}'"
-    if err["type"] == "missing":
-        return f"missing key '{where}'"
-    msg = err["msg"].removeprefix("Value error, ")
-    return f"'{where}': {msg}" if where else msg
-
-
 def parse(data: Any, source: Path | None = None) -> SimScenario:
     """Validate a scenario mapping; errors name ``source`` and the key."""
     label = str(source) if source is not None else "scenario"
@@ -250,7 +226,7 @@ def parse(data: Any, source: Path | None = None) -> SimScenario:
         channel = ChannelParams(latency=spec.comm.latency, loss=spec.comm.loss, range=spec.comm.range,
                                 bursts=bursts)
     except ValidationError as exc:
-        raise ValueError(f"{label}: {_format(exc)}") from None
+        raise ValueError(f"{label}: {format_error(exc)}") from None
     except ValueError as exc:
         raise ValueError(f"{label}: {exc}") from None
     return SimScenario(spec=spec, params=params, channel=channel, source=source)
@@ -264,10 +240,5 @@ def load_sim_scenario(name_or_path: str | Path) -> SimScenario:
     if not p.is_file():
         raise ValueError(f"{name_or_path}: neither a built-in simulation scenario "
                          f"({', '.join(builtin_scenarios())}) nor a file")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError:
-        raise ValueError(f"{p}: invalid YAML") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{p}: a scenario must be a mapping")
+    data = read_mapping(p, "scenario")
     return parse(data, p)

@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
+from pydantic import Field, PositiveFloat, ValidationError, model_validator
 
 from synth_data import scene as sc
 from synth_data.analytic import SensorParams
+from synth_data.spec import OneOf, Strict, format_error, read_mapping
 from uvdar import DATA
 from uvdar.camera import default_rig, default_uv_camera, load
 from uvdar.markers import CodeBook, load_codes, load_layout
@@ -35,22 +35,18 @@ _BUILTIN_FILES = {
 Vec3 = tuple[float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class StaticSpec(_Strict):
+class StaticSpec(Strict):
     position: Vec3
     yaw: float = 0.0
 
 
-class LinearSpec(_Strict):
+class LinearSpec(Strict):
     start: Vec3
     velocity: Vec3
     yaw: float = 0.0
 
 
-class CircleSpec(_Strict):
+class CircleSpec(Strict):
     centre: Vec3
     radius: PositiveFloat
     period: float
@@ -65,7 +61,7 @@ class CircleSpec(_Strict):
         return self
 
 
-class WaypointsSpec(_Strict):
+class WaypointsSpec(Strict):
     points: list[tuple[float, float, float, float]] = Field(min_length=1)
     yaw: float = 0.0
 
@@ -77,18 +73,11 @@ class WaypointsSpec(_Strict):
         return self
 
 
-class TrajectorySpec(_Strict):
+class TrajectorySpec(OneOf):
     static: StaticSpec | None = None
     linear: LinearSpec | None = None
     circle: CircleSpec | None = None
     waypoints: WaypointsSpec | None = None
-
-    @model_validator(mode="after")
-    def _one(self) -> TrajectorySpec:
-        given = [k for k in ("static", "linear", "circle", "waypoints") if getattr(self, k)]
-        if len(given) != 1:
-            raise ValueError(f"give exactly one of static, linear, circle, waypoints (got {given})")
-        return self
 
     def build(self) -> sc.Trajectory:
         if self.static:
@@ -102,7 +91,7 @@ class TrajectorySpec(_Strict):
         return sc.Waypoints(tuple(self.waypoints.points), self.waypoints.yaw)
 
 
-class TargetSpec(_Strict):
+class TargetSpec(Strict):
     target: int = Field(ge=0)
     trajectory: TrajectorySpec
     layout: str | None = None  # default: the scenario's layout
@@ -110,24 +99,24 @@ class TargetSpec(_Strict):
     active_from: float | None = None  # s; shows the active-mode code from then on
 
 
-class ObstaclesSpec(_Strict):
+class ObstaclesSpec(Strict):
     cylinders: list[tuple[float, float, float, float, float]] = []  # x y r z0 z1
     boxes: list[tuple[float, float, float, float, float, float]] = []  # x0 y0 z0 x1 y1 z1
 
 
-class SunSpec(_Strict):
+class SunSpec(Strict):
     azimuth: float  # deg, from +x towards +y
     elevation: float  # deg
     flux: PositiveFloat = 5e6
     radius_px: PositiveFloat = 12.0
 
 
-class DistractorsSpec(_Strict):
+class DistractorsSpec(Strict):
     sun: SunSpec | None = None
     glints: list[tuple[float, float, float, float]] = []  # x y z flux
 
 
-class SensorSpec(_Strict):
+class SensorSpec(Strict):
     exposure: PositiveFloat = 1e-3
     led_flux: PositiveFloat = 7.0e4
     emission_exponent: float = Field(1.0, ge=0)
@@ -142,7 +131,7 @@ class SensorSpec(_Strict):
     subsamples: int = Field(4, ge=1)
 
 
-class ScenarioSpec(_Strict):
+class ScenarioSpec(Strict):
     name: str
     description: str = ""
     duration: PositiveFloat
@@ -199,16 +188,6 @@ def _resolve(value: str, base: Path | None, what: str) -> Path:
     return p
 
 
-def _format(exc: ValidationError) -> str:
-    err = exc.errors()[0]
-    where = ".".join(str(x) for x in err["loc"])
-    if err["type"] == "extra_forbidden":
-        return f"unknown key '{where}'"
-    if err["type"] == "missing":
-        return f"missing key '{where}'"
-    return f"'{where}': {err['msg']}" if where else err["msg"]
-
-
 def build(spec: ScenarioSpec, base: Path | None = None) -> Scenario:
     """Turn a validated spec into a scene; file references are relative to ``base``."""
     camera = default_uv_camera() if spec.camera == "uvdar" else load(_resolve(spec.camera, base, "camera"))
@@ -255,7 +234,7 @@ def parse(data: Any, source: Path | None = None) -> Scenario:
         spec = ScenarioSpec.model_validate(data)
         scenario = build(spec, source.parent if source is not None else None)
     except ValidationError as exc:
-        raise ValueError(f"{label}: {_format(exc)}") from None
+        raise ValueError(f"{label}: {format_error(exc)}") from None
     except ValueError as exc:
         raise ValueError(f"{label}: {exc}") from None
     return Scenario(**{**scenario.__dict__, "source": source})
@@ -269,12 +248,5 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not p.is_file():
         raise ValueError(f"{name_or_path}: neither a built-in scenario "
                          f"({', '.join(builtin_scenarios())}) nor a file")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ValueError(f"{p}: invalid YAML{where}") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{p}: a scenario must be a mapping")
+    data = read_mapping(p, "scenario")
     return parse(data, p)
