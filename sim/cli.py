@@ -71,6 +71,16 @@ def _sim_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim_sweep(args: argparse.Namespace) -> int:
+    from sim.sweep import load_sweep, run_sweep
+
+    tasks = load_sweep(args.sweep)
+    results = run_sweep(tasks, args.out, scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.quiet)
+    print(f"{len(results)} runs in {args.out}/results.parquet; summary in {args.out}/summary.csv")
+    return 0
+
+
 def _sim_list(args: argparse.Namespace) -> int:
     from sim.scenario import builtin_scenarios, load_sim_scenario
 
@@ -179,6 +189,15 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-plots", action="store_true", help="skip the plots")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_sim_run)
+    q = simsub.add_parser("sweep", help="scenarios x seeds x parameter grids on Dask",
+                          description="Run a sweep file on a local Dask cluster (or --scheduler), "
+                                      "resumably; results.parquet and summary.csv in --out.")
+    q.add_argument("sweep", help="sweep YAML (scenarios, seeds, grid)")
+    q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
+    q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    q.add_argument("--workers", type=int, default=2, help="local cluster workers")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_sim_sweep)
     q = simsub.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in simulation scenarios.")
     q.set_defaults(func=_sim_list)

@@ -1,0 +1,178 @@
+"""Monte Carlo sweeps: scenarios x seeds x parameter grids, run on a Dask cluster.
+
+A sweep file (YAML) names the scenarios, the seeds and a grid of overrides:
+
+```yaml
+scenarios: [six-states-all-comm, six-states-all-nocomm]
+seeds: {start: 0, count: 20}          # or a list: [0, 1, 2]
+grid:                                  # dotted keys into the scenario file
+  comm.loss: [0.0, 0.2]
+  params_override.escape.k_e: [5.0, 7.0]
+```
+
+Every run's metrics land in ``DIR/runs/<key>.json`` as soon as it ends, so an
+interrupted sweep resumes where it stopped; ``DIR/results.parquet`` gathers them and
+``DIR/summary.csv`` holds the mean and a 95 % interval of each metric per scenario and
+grid point.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+from pydantic import Field, ValidationError
+
+from sim.scenario import BUILTIN_DIR, builtin_scenarios
+from synth_data.spec import Strict, format_error, read_mapping
+
+METRICS = ("t_s", "t_d", "t_e", "t_r", "min_dist_predator", "min_dist_agents", "min_dist_obstacles",
+           "real_time_factor")
+
+
+class SeedRange(Strict):
+    start: int = 0
+    count: int = Field(ge=1)
+
+
+class SweepSpec(Strict):
+    scenarios: list[str] = Field(min_length=1)
+    seeds: list[int] | SeedRange = [0]
+    grid: dict[str, list[Any]] = {}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of a sweep."""
+
+    scenario: str  # built-in name or file path
+    seed: int
+    overrides: tuple[tuple[str, Any], ...]
+
+    @property
+    def key(self) -> str:
+        text = json.dumps([self.scenario, self.seed, list(self.overrides)], sort_keys=True, default=str)
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def load_sweep(path: str | Path) -> list[Task]:
+    """The tasks of a sweep file; ValueError naming the file and key."""
+    p = Path(path)
+    data = read_mapping(p, "sweep file")
+    try:
+        spec = SweepSpec.model_validate(data)
+    except ValidationError as exc:
+        raise ValueError(f"{p}: {format_error(exc)}") from None
+    scenarios = []
+    for name in spec.scenarios:
+        if name in builtin_scenarios():
+            scenarios.append(name)
+            continue
+        candidate = Path(name) if Path(name).is_absolute() else p.parent / name
+        if not candidate.is_file():
+            raise ValueError(f"{p}: scenario '{name}' is neither built in nor a file")
+        scenarios.append(str(candidate))
+    seeds = (list(range(spec.seeds.start, spec.seeds.start + spec.seeds.count))
+             if isinstance(spec.seeds, SeedRange) else spec.seeds)
+    keys = sorted(spec.grid)
+    combos = list(itertools.product(*(spec.grid[k] for k in keys))) if keys else [()]
+    tasks = []
+    for scenario in scenarios:
+        for combo in combos:
+            for seed in seeds:
+                tasks.append(Task(scenario, seed, tuple(zip(keys, combo))))
+    return tasks
+
+
+def _set(data: dict, dotted: str, value: Any) -> None:
+    node = data
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ValueError(f"grid key '{dotted}': '{part}' is not a section")
+    node[parts[-1]] = value
+
+
+def run_task(task: Task) -> dict:
+    """Run one task and return its metrics row (runs in a Dask worker)."""
+    from sim.engine import Simulation
+    from sim.metrics import compute
+    from sim.scenario import parse
+
+    path = BUILTIN_DIR / f"{task.scenario}.yaml" if task.scenario in builtin_scenarios() else Path(task.scenario)
+    data = yaml.safe_load(path.read_text())
+    for key, value in task.overrides:
+        _set(data, key, value)
+    metrics = compute(Simulation(parse(data, path), seed=task.seed).run())
+    row = {"key": task.key, "scenario": data["name"], "seed": task.seed,
+           **{f"grid.{k}": v for k, v in task.overrides}}
+    row.update({k: metrics[k] for k in METRICS})
+    row.update({f"collisions.{k}": v for k, v in metrics["collisions"].items()})
+    row["escaped"] = metrics["escaped"]
+    return row
+
+
+def summarise(results: pd.DataFrame) -> pd.DataFrame:
+    """Mean and 95 % interval (normal approximation) per scenario and grid point."""
+    group = ["scenario"] + [c for c in results.columns if c.startswith("grid.")]
+    numeric = [m for m in METRICS if m in results] + [c for c in results if c.startswith("collisions.")]
+    rows = []
+    for keys, g in results.groupby(group, dropna=False):
+        keys = keys if isinstance(keys, tuple) else (keys,)
+        row = dict(zip(group, keys))
+        row["runs"] = len(g)
+        row["escaped_rate"] = float(g["escaped"].mean())
+        for m in numeric:
+            v = pd.to_numeric(g[m], errors="coerce").dropna()
+            row[f"{m}.mean"] = float(v.mean()) if len(v) else np.nan
+            half = 1.96 * float(v.std(ddof=1)) / np.sqrt(len(v)) if len(v) > 1 else np.nan
+            row[f"{m}.ci95"] = half
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def run_sweep(tasks: list[Task], out_dir: str | Path, scheduler: str | None = None,
+              workers: int = 2, progress: bool = True) -> pd.DataFrame:
+    """Run the tasks not done yet on a Dask cluster (a local one unless ``scheduler`` names
+    one), then gather every run of ``out_dir`` into results.parquet and summary.csv."""
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    runs = out / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    todo = [t for t in tasks if not (runs / f"{t.key}.json").exists()]
+    if todo:
+        cluster = None
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+        client = Client(scheduler if scheduler is not None else cluster)
+        try:
+            futures = [client.submit(run_task, t, key=f"run-{t.key}", pure=False) for t in todo]
+            with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="sweep", unit="run",
+                      disable=not progress) as bar:
+                for fut in as_completed(futures):
+                    row = fut.result()
+                    tmp = runs / f"{row['key']}.json.partial"
+                    tmp.write_text(json.dumps(row, default=float) + "\n")
+                    tmp.replace(runs / f"{row['key']}.json")
+                    bar.update(1)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    wanted = {t.key for t in tasks}
+    rows = [json.loads(f.read_text()) for f in sorted(runs.glob("*.json")) if f.stem in wanted]
+    results = pd.DataFrame(rows)
+    results.to_parquet(out / "results.parquet", index=False)
+    summarise(results).to_csv(out / "summary.csv", index=False)
+    return results
