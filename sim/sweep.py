@@ -107,7 +107,8 @@ def run_task(task: Task) -> dict:
     from sim.metrics import compute
     from sim.scenario import parse
 
-    path = BUILTIN_DIR / f"{task.scenario}.yaml" if task.scenario in builtin_scenarios() else Path(task.scenario)
+    builtin = task.scenario in builtin_scenarios()
+    path = BUILTIN_DIR / f"{task.scenario}.yaml" if builtin else Path(task.scenario)
     data = yaml.safe_load(path.read_text())
     for key, value in task.overrides:
         _set(data, key, value)
