@@ -51,8 +51,14 @@ def _sim_run(args: argparse.Namespace) -> int:
     from sim.scenario import load_sim_scenario
 
     scenario = load_sim_scenario(args.scenario)
-    if args.sensing is not None and args.sensing != "states":
-        raise ValueError(f"--sensing {args.sensing}: not available yet (only 'states')")
+    if args.sensing is not None:
+        if args.sensing == "render":
+            raise ValueError("--sensing render: not available yet (use 'states' or 'model')")
+        from sim.scenario import parse
+
+        data = scenario.spec.model_dump()
+        data["sensing"] = args.sensing
+        scenario = parse(data, scenario.source)
     result = Simulation(scenario, seed=args.seed).run(progress=not args.quiet)
     metrics = compute(result)
     files = write_outputs(result, metrics, args.out, with_plots=not args.no_plots)
@@ -185,7 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", required=True, type=Path, help="output folder")
     q.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     q.add_argument("--sensing", choices=["states", "model", "render"], default=None,
-                   help="sensing fidelity (only 'states' so far)")
+                   help="sensing fidelity: states sharing or the statistical UVDAR model "
+                        "('render' is not available yet)")
     q.add_argument("--no-plots", action="store_true", help="skip the plots")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_sim_run)

@@ -265,8 +265,8 @@ class Simulation:
 
     def __init__(self, sc: SimScenario, seed: int | None = None, sensing: Sensing | None = None) -> None:
         spec = sc.spec
-        if spec.sensing != "states" and sensing is None:
-            raise ValueError(f"sensing '{spec.sensing}' is not available yet (only 'states')")
+        if spec.sensing == "render" and sensing is None:
+            raise ValueError("sensing 'render' is not available yet (use 'states' or 'model')")
         self.sc = sc
         self.seed = spec.seed if seed is None else seed
         self.rng = np.random.default_rng(self.seed)
@@ -281,8 +281,14 @@ class Simulation:
         self.alive = np.ones(n, dtype=bool)
         self.failures = {f.mav: f.time for f in spec.faults.failures}
         self.channel = Channel(sc.channel, np.random.default_rng(self.seed + 1))
-        self.sensing = sensing or StatesSharing(sc, self.channel, np.random.default_rng(self.seed + 2),
-                                                self.control_dt)
+        if sensing is None:
+            kind = StatesSharing
+            if spec.sensing == "model":
+                from sim.sensing_model import UvdarModelSensing
+
+                kind = UvdarModelSensing
+            sensing = kind(sc, self.channel, np.random.default_rng(self.seed + 2), self.control_dt)
+        self.sensing = sensing
         self.controller = SwarmController(n, sc.params, spec.communication)
         self.policy = make_predator_policy(sc, self.seed, self.physics_dt)
         self.mav_limits = spec.swarm.limits.build()

@@ -47,6 +47,7 @@ class SwarmSpec(Strict):
     spacing: PositiveFloat = 4.0  # m
     centre: Vec3 = (0.0, 0.0, 5.0)
     layers: int = Field(1, ge=1)  # grid layers in z
+    formation_yaw: float = 0.0  # deg, rotation of the grid about z (UVDAR rigs are blind straight ahead)
     limits: LimitsSpec = LimitsSpec()
     # point-mass: tracking with limits and lag (Gazebo-like); ideal: massless particles that
     # move at the controller's velocity (2.29), capped at v_max (the thesis' Matlab runs)
@@ -145,6 +146,7 @@ class SimScenarioSpec(Strict):
     gps_noise: NonNegativeFloat = 0.1  # m, per axis
     velocity_noise: NonNegativeFloat = 0.0  # m/s, per axis, white (the shared estimate is smooth)
     tracking: Literal["none", "kalman"] = "none"
+    uvdar_noise_scale: PositiveFloat = 1.0  # --sensing model: multiplies the fitted errors
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5
@@ -199,6 +201,8 @@ class SimScenario:
         layer, k = idx // per_layer, idx % per_layer
         x, y = (k % cols) - (cols - 1) / 2, (k // cols) - (int(np.ceil(per_layer / cols)) - 1) / 2
         z = layer - (sw.layers - 1) / 2
+        a = np.deg2rad(sw.formation_yaw)
+        x, y = x * np.cos(a) - y * np.sin(a), x * np.sin(a) + y * np.cos(a)
         return np.column_stack([x, y, z]) * sw.spacing + sw.centre
 
 

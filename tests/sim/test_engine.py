@@ -35,7 +35,8 @@ def test_builtins_are_there_and_load():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(THESIS_SCENARIOS - {"matlab-50"}))
+@pytest.mark.parametrize("name", sorted(THESIS_SCENARIOS - {"matlab-50"})
+                         + ["four-uvdar-one-nocomm", "obstacles-uvdar-forest"])
 def test_every_builtin_runs_without_nan(name):
     result = Simulation(shortened(name, 20.0)).run()
     assert np.isfinite(result.log.position).all() and result.nan_events == 0
@@ -129,9 +130,60 @@ def test_unknown_scenario_and_sensing(tmp_path, capsys):
     assert "not available yet" in capsys.readouterr().err
 
 
+def test_sensing_flag_switches_to_the_uvdar_model(tmp_path):
+    out = tmp_path / "m"
+    assert main(["sim", "run", str(BUILTIN_DIR / "six-states-all-comm.yaml"), "--out", str(out),
+                 "--sensing", "model", "--no-plots", "--quiet"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["t_s"] is not None
+
+
 def test_ideal_particles_follow_the_controller_velocity():
     sc = shortened("six-states-all-comm", 3.0, swarm={"count": 6, "spacing": 5.0, "dynamics": "ideal",
                                                       "limits": {"v_max": 1.0}})
     result = Simulation(sc).run()
     speed = np.linalg.norm(result.log.velocity, axis=2)
     assert np.isfinite(result.log.position).all() and speed.max() <= 1.0 + 1e-9
+
+
+UVDAR_SCENARIOS = ["four-uvdar-all-comm", "four-uvdar-all-nocomm", "four-uvdar-one-comm",
+                   "four-uvdar-one-nocomm", "boids-uvdar-centre", "boids-uvdar-hit",
+                   "obstacles-uvdar-house", "obstacles-uvdar-forest"]
+
+
+def test_uvdar_model_scenarios_are_built_in():
+    assert set(UVDAR_SCENARIOS) <= set(builtin_scenarios())
+    assert all(load_sim_scenario(n).spec.sensing == "model" for n in UVDAR_SCENARIOS)
+
+
+@pytest.mark.slow
+def test_passive_mode_without_communication_through_the_active_code():
+    """Thesis 4.4.2: one MAV sees the predator; the others turn Passive on its LED code."""
+    nocomm = compute(Simulation(shortened("four-uvdar-one-nocomm", 22.0)).run())
+    comm = compute(Simulation(shortened("four-uvdar-one-comm", 22.0)).run())
+    assert nocomm["t_e"] is not None and nocomm["t_r"] is not None  # everybody escaped
+    assert comm["t_r"] < nocomm["t_r"]
+    for m in (comm, nocomm):
+        assert m["collisions"]["mav_mav"] == 0 and m["collisions"]["mav_predator"] == 0
+
+
+def test_uvdar_model_errors_follow_the_fit():
+    from sim.sensing_model import UvdarModel
+
+    model = UvdarModel.load()
+    rng = np.random.default_rng(0)
+    rel = np.tile([[8.0, 0.0, 0.0]], (20000, 1))
+    meas = model.measure(rel, rng)
+    r = np.linalg.norm(meas, axis=1)
+    assert np.mean(r) - 8.0 == pytest.approx(model.range_bias[0] + model.range_bias[1] * 8.0, abs=0.01)
+    assert np.std(r) == pytest.approx(model.range_std[0] + model.range_std[1] * 8.0, rel=0.05)
+    assert model.code_switch > 0  # the decoder needs frames to read a new code
+
+
+def test_the_rig_is_blind_straight_ahead():
+    from sim.sensing_model import UvdarModelSensing
+
+    sc = load_sim_scenario("four-uvdar-all-comm")
+    sim = Simulation(sc)
+    assert isinstance(sim.sensing, UvdarModelSensing)
+    seen = sim.sensing._in_view(np.array([[5.0, 0.0, 0.0], [0.0, 5.0, 0.0], [4.0, 3.0, 0.0]]))
+    np.testing.assert_array_equal(seen, [False, True, True])

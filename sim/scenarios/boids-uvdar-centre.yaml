@@ -1,0 +1,32 @@
+# 4 MAVs, Boids alone (no escape), UVDAR (statistical sensor model); the predator flies to the centre (thesis Table 5.11)
+name: boids-uvdar-centre
+description: 4 MAVs, Boids alone (no escape), UVDAR (statistical sensor model); the
+  predator flies to the centre (thesis Table 5.11)
+table: '5.11'
+duration: 40.0
+seed: 0
+params: boids-uvdar
+sensing: model
+obstacle_sensing: ideal
+swarm:
+  count: 4
+  formation: grid
+  spacing: 5.0
+  centre:
+  - 0.0
+  - 0.0
+  - 5.0
+  formation_yaw: 45.0
+predator:
+  start:
+  - 39.0
+  - 22.5
+  - 5.0
+  start_time: 2.0
+  behaviour:
+    centre:
+      speed: 3.0
+  limits:
+    v_max: 6.0
+    a_max: 4.0
+    radius: 0.5

@@ -1,0 +1,32 @@
+# 4 MAVs, UVDAR (statistical sensor model), a house and a car behind the swarm (section 5.5, Table B.7)
+name: obstacles-uvdar-house
+description: 4 MAVs, UVDAR (statistical sensor model), a house and a car behind the
+  swarm (section 5.5, Table B.7)
+table: B.7
+duration: 40.0
+seed: 0
+params: obstacles-4-uvdar
+sensing: model
+swarm:
+  count: 4
+  formation: grid
+  spacing: 5.0
+  centre:
+  - 0.0
+  - 0.0
+  - 5.0
+  formation_yaw: 45.0
+predator:
+  start:
+  - 39.0
+  - 22.5
+  - 5.0
+  start_time: 2.0
+  behaviour:
+    centre:
+      speed: 3.0
+world:
+  type: house
+  offset:
+  - -30.0
+  - -2.0
