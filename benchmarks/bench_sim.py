@@ -5,6 +5,11 @@ predator flying to its centre, no obstacles, for a few simulated seconds, at 50 
 and 10 Hz control; neighbours come from a scipy cKDTree (at most 64 per MAV). Also times
 the built-in ``matlab-50`` scenario (50 MAVs between trees, 40 s) end to end.
 
+With ``--sensing render`` (every MAV's two UV cameras rendered at 60 Hz and decoded), it
+reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10 and 26 MAVs (26:
+the most the Manchester code set tells apart), how the time splits into rendering,
+decoding and the rest (control, physics).
+
 Run: ``python benchmarks/bench_sim.py [--quick] [--out FILE]``
 """
 
@@ -43,6 +48,25 @@ def timed(sc) -> dict:
             "finite": bool(np.isfinite(result.log.position).all())}
 
 
+def render_run(n: int, duration: float) -> dict:
+    """``--sensing render`` with ``n`` MAVs: real time factor and where the time goes."""
+    data = {
+        "name": f"bench-render-{n}", "duration": duration, "params": "gazebo-4-uvdar", "sensing": "render",
+        "swarm": {"count": n, "formation": "grid", "spacing": 5.0, "centre": [0.0, 0.0, 5.0],
+                  "formation_yaw": 22.5},
+        "predator": {"start": [39.0, 22.5, 5.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 3.0}}},
+    }
+    sim = Simulation(parse(data))
+    start = time.perf_counter()
+    result = sim.run()
+    wall = time.perf_counter() - start
+    t = sim.sensing.timing
+    return {"mavs": n, "simulated_s": duration, "wall_s": wall, "real_time_factor": duration / wall,
+            "frames_rendered": t["frames"], "render_s": t["render_s"], "decode_s": t["decode_s"],
+            "control_and_rest_s": wall - t["render_s"] - t["decode_s"],
+            "finite": bool(np.isfinite(result.log.position).all())}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -53,7 +77,15 @@ def main(argv: list[str] | None = None) -> int:
         sizes = [(10, 10.0), (100, 5.0), (1000, 1.0)]
     rows = [timed(swarm_scenario(n, d)) for n, d in sizes]
     matlab = timed(load_sim_scenario("matlab-50"))
-    result = {"scaling": rows, "matlab_50": matlab, "quick": args.quick}
+    uvdar4 = timed(load_sim_scenario("four-uvdar-one-nocomm"))
+    render = [render_run(n, d) for n, d in ([(4, 10.0), (10, 3.0), (26, 1.0)] if not args.quick
+                                            else [(4, 3.0), (10, 1.0)])]
+    render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
+    render4["sensing"] = "render"
+    result = {"scaling": rows, "matlab_50": matlab, "four_uvdar_one_nocomm_model": uvdar4,
+              "four_uvdar_one_nocomm_render": timed(parse(render4)), "render_scaling": render,
+              "render_limit": "the Manchester code set tells 26 MAVs apart (28 codes, 2 reserved)",
+              "quick": args.quick}
     write_result(args.out, result)
     return 0
 

@@ -52,8 +52,6 @@ def _sim_run(args: argparse.Namespace) -> int:
 
     scenario = load_sim_scenario(args.scenario)
     if args.sensing is not None:
-        if args.sensing == "render":
-            raise ValueError("--sensing render: not available yet (use 'states' or 'model')")
         from sim.scenario import parse
 
         data = scenario.spec.model_dump()
@@ -191,8 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", required=True, type=Path, help="output folder")
     q.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     q.add_argument("--sensing", choices=["states", "model", "render"], default=None,
-                   help="sensing fidelity: states sharing or the statistical UVDAR model "
-                        "('render' is not available yet)")
+                   help="sensing fidelity: states sharing, the statistical UVDAR model, or "
+                        "rendered and decoded UV frames")
     q.add_argument("--no-plots", action="store_true", help="skip the plots")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_sim_run)

@@ -265,8 +265,6 @@ class Simulation:
 
     def __init__(self, sc: SimScenario, seed: int | None = None, sensing: Sensing | None = None) -> None:
         spec = sc.spec
-        if spec.sensing == "render" and sensing is None:
-            raise ValueError("sensing 'render' is not available yet (use 'states' or 'model')")
         self.sc = sc
         self.seed = spec.seed if seed is None else seed
         self.rng = np.random.default_rng(self.seed)
@@ -287,8 +285,13 @@ class Simulation:
                 from sim.sensing_model import UvdarModelSensing
 
                 kind = UvdarModelSensing
+            elif spec.sensing == "render":
+                from sim.sensing_render import UvdarRenderSensing
+
+                kind = UvdarRenderSensing
             sensing = kind(sc, self.channel, np.random.default_rng(self.seed + 2), self.control_dt)
         self.sensing = sensing
+        self._record = getattr(sensing, "record", None)  # sensing that renders needs the motion
         self.controller = SwarmController(n, sc.params, spec.communication)
         self.policy = make_predator_policy(sc, self.seed, self.physics_dt)
         self.mav_limits = spec.swarm.limits.build()
@@ -368,6 +371,8 @@ class Simulation:
                    mininterval=0.5)
         for step in range(steps + 1):
             t = step * self.physics_dt
+            if self._record is not None:
+                self._record(t, self.state)
             if step % self.control_every == 0 and k < n_log:
                 mode = self._control(t)
                 s = self.state

@@ -200,6 +200,7 @@ class Scene:
                                           for t in tg]),
                 "clock_offset": np.concatenate([np.full(len(t.layout), t.clock_offset) for t in tg]),
                 "active_from": np.concatenate([np.full(len(t.layout), t.active_from) for t in tg]),
+                "active_until": np.full(sum(len(t.layout) for t in tg), np.inf),
             }
             cached["owner"] = cached["owner"].astype(np.int64)
             cached["led"] = cached["led"].astype(np.int64)
@@ -217,10 +218,21 @@ class Scene:
         pos = centres[:, st["owner"]] + np.einsum("tnij,nj->tni", R, st["position"])
         axes = np.einsum("tnij,nj->tni", R, st["direction"])
         t_led = tt[:, None] + st["clock_offset"][None, :]
-        code = np.where(t_led >= st["active_from"], st["active"], st["identity"])
+        active = (t_led >= st["active_from"]) & (t_led < st["active_until"])
+        code = np.where(active, st["active"], st["identity"])
         return pos, axes, self.codebook.codes.is_on(code, t_led), centres
 
     def code_of(self, t: float) -> NDArray[np.int64]:
         """Code index shown by each LED ``(n,)`` at time ``t`` (camera clock)."""
         st = self._stack
-        return np.where(t + st["clock_offset"] >= st["active_from"], st["active"], st["identity"])
+        t_led = t + st["clock_offset"]
+        active = (t_led >= st["active_from"]) & (t_led < st["active_until"])
+        return np.where(active, st["active"], st["identity"])
+
+    def set_active_window(self, index: int, start: float, end: float = np.inf) -> None:
+        """Target ``index`` (into ``targets``) shows the active-mode code from ``start`` to ``end``
+        (s, LED clock): the closed loop switches codes as modes change."""
+        st = self._stack
+        rows = st["owner"] == index
+        st["active_from"][rows] = start
+        st["active_until"][rows] = end

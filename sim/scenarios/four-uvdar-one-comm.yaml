@@ -16,7 +16,7 @@ swarm:
   - 0.0
   - 0.0
   - 5.0
-  formation_yaw: 45.0
+  formation_yaw: 22.5
 predator:
   start:
   - 39.0

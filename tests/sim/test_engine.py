@@ -187,3 +187,16 @@ def test_the_rig_is_blind_straight_ahead():
     assert isinstance(sim.sensing, UvdarModelSensing)
     seen = sim.sensing._in_view(np.array([[5.0, 0.0, 0.0], [0.0, 5.0, 0.0], [4.0, 3.0, 0.0]]))
     np.testing.assert_array_equal(seen, [False, True, True])
+
+
+@pytest.mark.slow
+def test_render_sensing_closes_the_loop_through_the_uvdar_pipeline():
+    """Rendered UV frames, decoded, drive the swarm: the others turn Passive on the LED code."""
+    data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-one-nocomm.yaml").read_text())
+    data.update(duration=17.0, sensing="render")
+    result = Simulation(parse(data), seed=1).run()
+    m = compute(result)
+    assert np.isfinite(result.log.position).all() and result.nan_events == 0
+    assert m["t_d"] is not None and m["t_e"] is not None  # detected, and everybody escaping
+    assert m["collisions"]["mav_predator"] == 0
+    assert m["real_time_factor"] > 0.5
