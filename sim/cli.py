@@ -208,9 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=_sim_list)
 
     p = sub.add_parser("demo", help="the main job on its embedded defaults",
-                       description="Run the default scenario (six-states-one-nocomm: six MAVs, "
-                                   "states sharing, one sees the predator, no communication) and "
-                                   "write metrics.json, report.md and the plots.")
+                       description="Run the default scenario (four-uvdar-one-nocomm with render "
+                                   "sensing: four MAVs see each other through rendered and decoded "
+                                   "UV frames, one sees the predator, no communication) and write "
+                                   "metrics.json, report.md and the plots.")
     p.add_argument("--out", default="demo-out", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)

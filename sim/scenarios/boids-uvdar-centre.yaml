@@ -1,6 +1,6 @@
-# 4 MAVs, Boids alone (no escape), UVDAR (statistical sensor model); the predator flies to the centre (thesis Table 5.11)
+# 4 MAVs, Boids alone (no escape), UVDAR; the predator flies to the centre (thesis Table 5.11)
 name: boids-uvdar-centre
-description: 4 MAVs, Boids alone (no escape), UVDAR (statistical sensor model); the
+description: 4 MAVs, Boids alone (no escape), UVDAR; the
   predator flies to the centre (thesis Table 5.11)
 table: '5.11'
 duration: 40.0

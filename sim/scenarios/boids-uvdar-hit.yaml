@@ -1,6 +1,6 @@
-# 4 MAVs, Boids alone (no escape), UVDAR (statistical sensor model); the predator hunts the nearest member (thesis Table 5.12)
+# 4 MAVs, Boids alone (no escape), UVDAR; the predator hunts the nearest member (thesis Table 5.12)
 name: boids-uvdar-hit
-description: 4 MAVs, Boids alone (no escape), UVDAR (statistical sensor model); the
+description: 4 MAVs, Boids alone (no escape), UVDAR; the
   predator hunts the nearest member (thesis Table 5.12)
 table: '5.12'
 duration: 40.0

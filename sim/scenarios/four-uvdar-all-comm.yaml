@@ -1,6 +1,6 @@
-# 4 MAVs, UVDAR (statistical sensor model), all see the predator by its UVDAR code, with communication (thesis Table 5.5)
+# 4 MAVs, UVDAR, all see the predator by its UVDAR code, with communication (thesis Table 5.5)
 name: four-uvdar-all-comm
-description: 4 MAVs, UVDAR (statistical sensor model), all see the predator by its
+description: 4 MAVs, UVDAR, all see the predator by its
   UVDAR code, with communication (thesis Table 5.5)
 table: '5.5'
 duration: 40.0

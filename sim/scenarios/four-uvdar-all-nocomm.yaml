@@ -1,6 +1,6 @@
-# 4 MAVs, UVDAR (statistical sensor model), all see the predator by its UVDAR code, without communication (thesis Table 5.6)
+# 4 MAVs, UVDAR, all see the predator by its UVDAR code, without communication (thesis Table 5.6)
 name: four-uvdar-all-nocomm
-description: 4 MAVs, UVDAR (statistical sensor model), all see the predator by its
+description: 4 MAVs, UVDAR, all see the predator by its
   UVDAR code, without communication (thesis Table 5.6)
 table: '5.6'
 duration: 40.0

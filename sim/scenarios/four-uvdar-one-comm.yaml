@@ -1,6 +1,6 @@
-# 4 MAVs, UVDAR (statistical sensor model), one sees the predator by its UVDAR code, with communication (thesis Table 5.7)
+# 4 MAVs, UVDAR, one sees the predator by its UVDAR code, with communication (thesis Table 5.7)
 name: four-uvdar-one-comm
-description: 4 MAVs, UVDAR (statistical sensor model), one sees the predator by its
+description: 4 MAVs, UVDAR, one sees the predator by its
   UVDAR code, with communication (thesis Table 5.7)
 table: '5.7'
 duration: 40.0

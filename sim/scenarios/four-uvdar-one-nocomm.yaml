@@ -1,6 +1,6 @@
-# 4 MAVs, UVDAR (statistical sensor model), one sees the predator by its UVDAR code, without communication (thesis Table 5.8)
+# 4 MAVs, UVDAR, one sees the predator by its UVDAR code, without communication (thesis Table 5.8)
 name: four-uvdar-one-nocomm
-description: 4 MAVs, UVDAR (statistical sensor model), one sees the predator by its
+description: 4 MAVs, UVDAR, one sees the predator by its
   UVDAR code, without communication (thesis Table 5.8)
 table: '5.8'
 duration: 40.0

@@ -1,6 +1,6 @@
-# 4 MAVs, UVDAR (statistical sensor model), escaping through a forest (section 5.5, Table B.7)
+# 4 MAVs, UVDAR, escaping through a forest (section 5.5, Table B.7)
 name: obstacles-uvdar-forest
-description: 4 MAVs, UVDAR (statistical sensor model), escaping through a forest (section
+description: 4 MAVs, UVDAR, escaping through a forest (section
   5.5, Table B.7)
 table: B.7
 duration: 40.0

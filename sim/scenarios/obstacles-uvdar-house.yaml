@@ -1,6 +1,6 @@
-# 4 MAVs, UVDAR (statistical sensor model), a house and a car behind the swarm (section 5.5, Table B.7)
+# 4 MAVs, UVDAR, a house and a car behind the swarm (section 5.5, Table B.7)
 name: obstacles-uvdar-house
-description: 4 MAVs, UVDAR (statistical sensor model), a house and a car behind the
+description: 4 MAVs, UVDAR, a house and a car behind the
   swarm (section 5.5, Table B.7)
 table: B.7
 duration: 40.0

@@ -126,8 +126,10 @@ def test_bad_scenarios_exit_2_with_one_line(tmp_path, capsys, change, match):
 
 def test_unknown_scenario_and_sensing(tmp_path, capsys):
     assert main(["sim", "run", "nope", "--out", str(tmp_path)]) == 2
-    assert main(["sim", "run", "six-states-all-comm", "--out", str(tmp_path), "--sensing", "render"]) == 2
-    assert "not available yet" in capsys.readouterr().err
+    assert "neither a built-in simulation scenario" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["sim", "run", "six-states-all-comm", "--out", str(tmp_path), "--sensing", "radar"])
+    assert info.value.code == 2 and "invalid choice: 'radar'" in capsys.readouterr().err
 
 
 def test_sensing_flag_switches_to_the_uvdar_model(tmp_path):
