@@ -101,7 +101,8 @@ def make_predator_policy(sc: SimScenario, seed: int, physics_dt: float) -> Preda
     else:
         assert b.chase is not None
         policy = HumanChase(speed=b.chase.speed, chase_time=b.chase.chase_time,
-                            pause_time=b.chase.pause_time, t_start=t0, seed=seed)
+                            pause_time=b.chase.pause_time, t_start=t0, seed=seed,
+                            keep_distance=b.chase.keep_distance)
     if sc.spec.predator.stop_time is not None:
         policy = StopAfter(policy, sc.spec.predator.stop_time)
     return policy
@@ -196,15 +197,22 @@ class StatesSharing:
         nv = sent_v[idx_safe]
         if self.trackers is not None:
             rel, nv = self._track(t, ids, sent_p, gps)
-        # The predator: its shared position for the MAVs that see it.
-        pred_rel = state.predator.p[0] + self.rng.normal(0.0, spec.gps_noise, 3) - gps
-        sees = self.seers & state.flying & (np.linalg.norm(pred_rel, axis=1) < spec.predator.detection_range)
-        predators = Padded(pred_rel[:, None, :] if self.sc.params.has_escape else np.zeros((n, 0, 3)),
-                           sees[:, None] if self.sc.params.has_escape else np.zeros((n, 0), bool))
+        predators = self._shared_predator(state, gps)
         reported = self._reported(t, state, dist, idx_safe, valid)
         return SwarmObservation(position=gps, velocity=state.mavs.v, nbr_ids=ids, nbr_rel=rel,
                                 nbr_vel=nv, nbr_active_code=np.zeros(ids.shape, bool), predators=predators,
                                 obstacles=self._obstacles(state), reported=reported)
+
+    def _shared_predator(self, state: WorldState, own: Vec) -> Padded:
+        """The predator's shared (GPS) position, relative to ``own`` ``(N,3)``, for the MAVs
+        that see it (section 3.3: states sharing stands in for a predator detector)."""
+        spec = self.sc.spec
+        n = len(own)
+        if not self.sc.params.has_escape:
+            return Padded(np.zeros((n, 0, 3)), np.zeros((n, 0), bool))
+        pred_rel = state.predator.p[0] + self.rng.normal(0.0, spec.gps_noise, 3) - own
+        sees = self.seers & state.flying & (np.linalg.norm(pred_rel, axis=1) < spec.predator.detection_range)
+        return Padded(pred_rel[:, None, :], sees[:, None])
 
     def _candidates(self, p: Vec) -> tuple[Vec, NDArray[np.int64]]:
         """Up to ``k`` MAVs within the sensing radius of each MAV, in id order (a stable slot

@@ -70,6 +70,7 @@ class WaypointSpec(Strict):
 
 
 class ChaseSpec(Strict):
+    keep_distance: NonNegativeFloat = 0.0  # m, the pilot holds back this close
     speed: tuple[PositiveFloat, PositiveFloat] = (1.5, 4.0)
     chase_time: tuple[PositiveFloat, PositiveFloat] = (5.0, 20.0)
     pause_time: tuple[PositiveFloat, PositiveFloat] = (2.0, 8.0)
@@ -89,6 +90,8 @@ class PredatorSpec(Strict):
     behaviour: BehaviourSpec
     limits: LimitsSpec = LimitsSpec(v_max=6.0, a_max=4.0, radius=0.5)
     seen_by: Literal["all", "one"] = "all"
+    # UVDAR sensing: the predator by its own UVDAR code, or by states sharing (thesis A.1, A.2)
+    sensing: Literal["uvdar", "states"] = "uvdar"
     detection_range: PositiveFloat = 100.0  # m, states sharing of its position
 
 

@@ -180,6 +180,8 @@ class UvdarRenderSensing(UvdarModelSensing):
         has_escape = self.sc.params.has_escape
         predators = Padded(pred_rel[:, None, :] if has_escape else np.zeros((n, 0, 3)),
                            (sees & state.flying)[:, None] if has_escape else np.zeros((n, 0), bool))
+        if self.sc.spec.predator.sensing == "states":
+            predators = self._shared_predator(state, state.mavs.p)
         # Messages travel by radio, not by sight: every other MAV is a candidate sender.
         radio = cdist(state.mavs.p, state.mavs.p)
         np.fill_diagonal(radio, np.inf)

@@ -19,6 +19,7 @@ class HumanChase:
     pause_time: tuple[float, float] = (2.0, 8.0)  # s
     t_start: float = 0.0
     seed: int = 0
+    keep_distance: float = 0.0  # m, a pilot holds back this close to the chased MAV
     _rng: np.random.Generator = field(init=False, repr=False)
     _phase_end: float = field(default=-1.0, init=False)
     _chasing: bool = field(default=False, init=False)
@@ -40,4 +41,6 @@ class HumanChase:
         if not self._chasing:
             return np.zeros(3)
         target = swarm[min(self._target, len(swarm) - 1)]
+        if np.linalg.norm(target - position) < self.keep_distance:
+            return np.zeros(3)
         return towards(position, target, self._speed)

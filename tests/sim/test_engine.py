@@ -36,7 +36,7 @@ def test_builtins_are_there_and_load():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(THESIS_SCENARIOS - {"matlab-50"})
-                         + ["four-uvdar-one-nocomm", "obstacles-uvdar-forest"])
+                         + ["four-uvdar-one-nocomm", "obstacles-uvdar-forest", "four-uvdar-onestates-nocomm"])
 def test_every_builtin_runs_without_nan(name):
     result = Simulation(shortened(name, 20.0)).run()
     assert np.isfinite(result.log.position).all() and result.nan_events == 0

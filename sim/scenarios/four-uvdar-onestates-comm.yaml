@@ -1,0 +1,30 @@
+# 4 MAVs localised by UVDAR; one of them knows the predator by states sharing; with communication (thesis Table A.1)
+name: four-uvdar-onestates-comm
+description: 4 MAVs localised by UVDAR; one of them knows the predator by states sharing;
+  with communication (thesis Table A.1)
+table: A.1
+duration: 40.0
+seed: 0
+params: gazebo-4-uvdar
+communication: true
+sensing: model
+swarm:
+  count: 4
+  formation: grid
+  spacing: 5.0
+  centre:
+  - 0.0
+  - 0.0
+  - 5.0
+  formation_yaw: 22.5
+predator:
+  start:
+  - 39.0
+  - 22.5
+  - 5.0
+  start_time: 2.0
+  behaviour:
+    centre:
+      speed: 3.0
+  seen_by: one
+  sensing: states
