@@ -172,8 +172,10 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     n, k = obs.nbr_ids.shape
     if k == 0 or mem.prev_ids.shape[1] == 0:
         return np.zeros(n, dtype=bool)
-    if mem.prev_ids.shape == obs.nbr_ids.shape and np.array_equal(mem.prev_ids, obs.nbr_ids):
-        found = (obs.nbr_ids >= 0).ravel()  # same neighbours in the same slots as last step
+    same_shape = mem.prev_ids.shape == obs.nbr_ids.shape
+    if same_shape and np.all((mem.prev_ids == obs.nbr_ids) | (mem.prev_ids < 0) | (obs.nbr_ids < 0)):
+        # Every neighbour seen now and then sits in the same slot as last step.
+        found = ((obs.nbr_ids >= 0) & (mem.prev_ids == obs.nbr_ids)).ravel()
         prev_v = mem.prev_vel
     elif max(obs.nbr_ids.max(), mem.prev_ids.max()) < 512:
         # Small id space: scatter last step's velocities into an (agent, id) table, gather.
@@ -318,14 +320,14 @@ class SwarmController:
             p_o2 = np.where(d_o > po.r_o + po.l_min, d_o - po.r_o, po.l_min)  # (2.19)
             inv = np.where(p_o2 < po.d_o_max, 1.0 / np.sqrt(p_o2) - 1.0 / np.sqrt(po.d_o_max), 0.0)
             v = obs.velocity[:, None, :]
-            v_p = v - np.sum(u_o * v, axis=2, keepdims=True) * u_o  # (2.20), (2.21)
+            v_p = v - np.einsum("npi,ni->np", u_o, obs.velocity)[..., None] * u_o  # (2.20), (2.21)
             tol = 1e-9 * _norm(obs.velocity)[:, None]
             _, v_pu = _units(v_p, tol)
-            f_each = -(po.k_o1 * inv)[..., None] * u_o + np.where(
-                (d_o > 0)[..., None], (po.k_o2 * inv)[..., None] * v_pu, 0.0)  # (2.17), (2.22)
-            m = m.astype(np.float64)
+            w = np.where(m, inv, 0.0)
             cnt = m.sum(axis=1)
-            f_o = _masked_sum(f_each, m.astype(bool)) / np.where(cnt > 0, cnt, 1.0)[:, None]  # (2.25)
+            # (2.17) and (2.22) summed over the points with their gains as weights, then (2.25).
+            f_o = (-po.k_o1 * _wsum(w, u_o) + po.k_o2 * _wsum(np.where(d_o > 0, w, 0.0), v_pu)) \
+                / np.where(cnt > 0, cnt, 1.0)[:, None]
         f_e = np.zeros((n, 3))
         if p.escape is not None and predators.values.shape[1] and predators.mask.any():
             rel = predators.values - obs.position[:, None, :]

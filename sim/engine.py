@@ -219,19 +219,15 @@ class StatesSharing:
         per neighbour from step to step): distances and indices ``(N,K)``, index N = none.
         Small swarms use the dense distance matrix; large ones a cKDTree (n log n)."""
         n = len(p)
-        if n <= 256:
+        if n <= 256 and n - 1 <= self.k:
+            # Small swarms: every other MAV has a fixed column (id order), masked by range, so
+            # each neighbour keeps its slot from step to step.
             d = cdist(p, p)
-            within = d < self.r_sense
-            np.fill_diagonal(within, False)
             off = ~np.eye(n, dtype=bool)
-            if n - 1 <= self.k and within[off].all():  # everyone within range of everyone
-                idx = np.broadcast_to(np.arange(n), (n, n))[off].reshape(n, n - 1)
-                return d[off].reshape(n, n - 1), idx
-            if within.sum(axis=1).max(initial=0) <= self.k:
-                width = max(int(within.sum(axis=1).max(initial=0)), 1)
-                order = np.argsort(~within, axis=1, kind="stable")[:, :width]
-                ok = np.take_along_axis(within, order, axis=1)
-                return np.where(ok, np.take_along_axis(d, order, axis=1), np.inf), np.where(ok, order, n)
+            d_off = d[off].reshape(n, n - 1)
+            idx = np.broadcast_to(np.arange(n), (n, n))[off].reshape(n, n - 1)
+            within = d_off < self.r_sense
+            return np.where(within, d_off, np.inf), np.where(within, idx, n)
         dist, idx = cKDTree(p).query(p, k=self.k + 1, distance_upper_bound=self.r_sense)
         dist, idx = dist.reshape(n, -1)[:, 1:], idx.reshape(n, -1)[:, 1:]  # drop self
         order = np.argsort(idx, axis=1, kind="stable")  # id order; misses (index n) last
