@@ -25,55 +25,51 @@ from uvdar.markers import load_layout
 BINS = np.array([2, 4, 6, 8, 10, 12, 14, 16.0])
 
 
-def samples(duration: float) -> tuple[np.ndarray, np.ndarray]:
-    """(range, range error, bearing error) per decoded target-frame, and (range, decoded?)
-    per target-frame in which the target had a lit, visible LED."""
-    scene = bench_scene(switch_at=1e9)
+def decoded(switch_at: float, duration: float, seed: int):
+    """(frame, estimates) of the left camera over ``duration`` s of bench_uvdar's scene."""
+    scene = bench_scene(switch_at=switch_at)
     cam = scene.rig["left"]
-    renderer = AnalyticRenderer(scene, cam, SensorParams(), seed=1)
+    renderer = AnalyticRenderer(scene, cam, SensorParams(), seed=seed)
     decoder = UvdarDecoder(cam.model, load_layout(), scene.codebook.codes, 60.0, DecoderParams())
-    errs, seen = [], []
     times = np.arange(int(duration * 60)) / 60.0
     k = 0
     for start in range(0, len(times), 120):
         for f in renderer.render_batch(times[start:start + 120]):
-            est = decoder.process(f.image, k, f.t)
+            yield f, decoder.process(f.image, k, f.t)
             k += 1
-            decoded = set(int(c) for c in est.code)
-            for code in np.unique(f.truth.code):
-                sel = f.truth.code == code
-                centre = f.truth.xyz[sel].mean(axis=0)
-                r = float(np.linalg.norm(centre))
-                if (f.truth.visible[sel] & f.truth.on[sel]).any() or int(code) in decoded:
-                    seen.append((r, int(code) in decoded))
-            for j in range(len(est)):
-                sel = f.truth.code == est.code[j]
-                if not sel.any():
-                    continue
-                centre = f.truth.xyz[sel].mean(axis=0)
-                r = float(np.linalg.norm(centre))
-                p = est.position[j]
-                bearing = np.arccos(np.clip(p @ centre / (np.linalg.norm(p) * r), -1.0, 1.0))
-                errs.append((r, float(np.linalg.norm(p)) - r, float(bearing)))
+
+
+def samples(duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """(range, range error, bearing error) per decoded target-frame, and (range, decoded?)
+    per target-frame in which the target had a lit, visible LED."""
+    errs, seen = [], []
+    for f, est in decoded(1e9, duration, seed=1):
+        codes_seen = set(int(c) for c in est.code)
+        for code in np.unique(f.truth.code):
+            sel = f.truth.code == code
+            centre = f.truth.xyz[sel].mean(axis=0)
+            r = float(np.linalg.norm(centre))
+            if (f.truth.visible[sel] & f.truth.on[sel]).any() or int(code) in codes_seen:
+                seen.append((r, int(code) in codes_seen))
+        for j in range(len(est)):
+            sel = f.truth.code == est.code[j]
+            if not sel.any():
+                continue
+            centre = f.truth.xyz[sel].mean(axis=0)
+            r = float(np.linalg.norm(centre))
+            p = est.position[j]
+            bearing = np.arccos(np.clip(p @ centre / (np.linalg.norm(p) * r), -1.0, 1.0))
+            errs.append((r, float(np.linalg.norm(p)) - r, float(bearing)))
     return np.asarray(errs), np.asarray(seen, dtype=float)
 
 
 def code_switch_delay(duration: float) -> float:
     """Seconds from a MAV's switch to the active-mode code until the decoder reports it."""
     switch = duration / 2
-    scene = bench_scene(switch_at=switch)
-    cam = scene.rig["left"]
-    renderer = AnalyticRenderer(scene, cam, SensorParams(), seed=2)
-    decoder = UvdarDecoder(cam.model, load_layout(), scene.codebook.codes, 60.0, DecoderParams())
-    active = scene.codebook.active_target
-    times = np.arange(int(duration * 60)) / 60.0
-    k = 0
-    for start in range(0, len(times), 120):
-        for f in renderer.render_batch(times[start:start + 120]):
-            est = decoder.process(f.image, k, f.t)
-            k += 1
-            if f.t >= switch and (est.code == active).any():
-                return float(f.t - switch)
+    active = bench_scene(switch_at=switch).codebook.active_target
+    for f, est in decoded(switch, duration, seed=2):
+        if f.t >= switch and (est.code == active).any():
+            return float(f.t - switch)
     return float("nan")
 
 

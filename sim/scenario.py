@@ -22,7 +22,7 @@ from pydantic import (
 from controller.params import SwarmParams
 from sim.comm import ChannelParams
 from sim.dynamics import Limits
-from synth_data.spec import OneOf, Strict, format_error, read_mapping
+from synth_data.spec import OneOf, Strict, builtin_or_file, format_error, read_mapping
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
 Vec3 = tuple[float, float, float]
@@ -241,11 +241,6 @@ def parse(data: Any, source: Path | None = None) -> SimScenario:
 
 def load_sim_scenario(name_or_path: str | Path) -> SimScenario:
     """A built-in simulation scenario by name, or a scenario YAML file."""
-    p = Path(name_or_path)
-    if not p.suffix and str(name_or_path) in builtin_scenarios():
-        p = BUILTIN_DIR / f"{name_or_path}.yaml"
-    if not p.is_file():
-        raise ValueError(f"{name_or_path}: neither a built-in simulation scenario "
-                         f"({', '.join(builtin_scenarios())}) nor a file")
+    p = builtin_or_file(name_or_path, BUILTIN_DIR, builtin_scenarios(), "simulation scenario")
     data = read_mapping(p, "scenario")
     return parse(data, p)

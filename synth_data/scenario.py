@@ -16,7 +16,7 @@ from pydantic import Field, PositiveFloat, ValidationError, model_validator
 
 from synth_data import scene as sc
 from synth_data.analytic import SensorParams
-from synth_data.spec import OneOf, Strict, format_error, read_mapping
+from synth_data.spec import OneOf, Strict, builtin_or_file, format_error, read_mapping
 from uvdar import DATA
 from uvdar.camera import default_rig, default_uv_camera, load
 from uvdar.markers import CodeBook, load_codes, load_layout
@@ -242,11 +242,6 @@ def parse(data: Any, source: Path | None = None) -> Scenario:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name (see ``builtin_scenarios``) or a scenario YAML file."""
-    p = Path(name_or_path)
-    if not p.suffix and str(name_or_path) in builtin_scenarios():
-        p = BUILTIN_DIR / f"{name_or_path}.yaml"
-    if not p.is_file():
-        raise ValueError(f"{name_or_path}: neither a built-in scenario "
-                         f"({', '.join(builtin_scenarios())}) nor a file")
+    p = builtin_or_file(name_or_path, BUILTIN_DIR, builtin_scenarios(), "scenario")
     data = read_mapping(p, "scenario")
     return parse(data, p)

@@ -39,6 +39,16 @@ def format_error(exc: ValidationError) -> str:
     return f"'{where}': {msg}" if where else msg
 
 
+def builtin_or_file(name_or_path: str | Path, folder: Path, names: list[str], what: str) -> Path:
+    """The YAML of a built-in ``name`` in ``folder``, or the file ``name_or_path``."""
+    p = Path(name_or_path)
+    if not p.suffix and str(name_or_path) in names:
+        p = folder / f"{name_or_path}.yaml"
+    if not p.is_file():
+        raise ValueError(f"{name_or_path}: neither a built-in {what} ({', '.join(names)}) nor a file")
+    return p
+
+
 def read_mapping(path: Path, what: str) -> dict[str, Any]:
     """A YAML file that must hold a mapping; ValueError naming the file otherwise."""
     if not path.is_file():
