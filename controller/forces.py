@@ -36,13 +36,22 @@ def as_points(values: ArrayLike, name: str = "points") -> Vec:
     return arr
 
 
+def norm(v: Vec) -> Vec:
+    """Euclidean norm over the last axis (einsum: several times faster than linalg.norm)."""
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 def unit_vectors(vectors: Vec, tol: float | Vec = 0.0) -> tuple[Vec, Vec]:
-    """Norms ``(n,)`` and unit vectors ``(n, 3)`` of ``vectors``; a vector whose norm is at
-    most ``tol`` (scalar or ``(n,)``) has no direction and stays zero."""
-    norms = np.linalg.norm(vectors, axis=1)
-    has_dir = norms > tol
+    """Norms ``(...)`` and unit vectors ``(..., 3)`` over the last axis; a vector whose norm is
+    at most ``tol`` (scalar, or one per vector) has no direction and stays zero."""
+    norms = norm(vectors)
+    if np.ndim(tol) == 0 and tol == 0.0:
+        n = norms[..., None]
+        return norms, np.divide(vectors, n, out=np.zeros_like(vectors), where=n > 0.0)
+    tol_arr = np.asarray(tol)
+    has_dir = norms > (tol_arr[..., None] if 0 < tol_arr.ndim < norms.ndim else tol_arr)
     safe = np.where(has_dir, norms, 1.0)
-    return norms, np.where(has_dir[:, None], vectors / safe[:, None], 0.0)
+    return norms, np.where(has_dir[..., None], vectors / safe[..., None], 0.0)
 
 
 def _shifted_distance(norms: Vec, l: float, l_min: float) -> Vec:  # noqa: E741

@@ -110,11 +110,6 @@ class SwarmDecision:
         return [MODES[m] for m in self.mode]
 
 
-def _norm(v: Vec) -> Vec:
-    """Euclidean norm over the last axis (einsum: several times faster than linalg.norm here)."""
-    return np.sqrt(np.einsum("...i,...i->...", v, v))
-
-
 def _wsum(weights: Vec, values: Vec) -> Vec:
     """sum_k weights[n,k] values[n,k,:] -> (N,3), as a batched matrix product."""
     return np.matmul(weights[:, None, :], values)[:, 0, :]
@@ -122,17 +117,6 @@ def _wsum(weights: Vec, values: Vec) -> Vec:
 
 def _masked_sum(values: Vec, mask: Mask) -> Vec:
     return _wsum(mask.astype(np.float64), values)
-
-
-def _units(v: Vec, tol: Vec | float = 0.0) -> tuple[Vec, Vec]:
-    """Norms and unit vectors over the last axis; a vector of norm <= tol stays zero."""
-    norms = _norm(v)
-    if np.ndim(tol) == 0 and tol == 0.0:
-        return norms, v / np.maximum(norms, 1e-300)[..., None]  # a zero vector stays zero
-    tol_arr = np.asarray(tol)
-    has = norms > (tol_arr[..., None] if tol_arr.ndim and tol_arr.ndim < norms.ndim else tol_arr)
-    safe = np.where(has, norms, 1.0)
-    return norms, np.where(has[..., None], v / safe[..., None], 0.0)
 
 
 def _mode_params(params: SwarmParams, mode: NDArray[np.int8]) -> tuple[object, object]:
@@ -160,7 +144,7 @@ def _nearest(p: Padded, origin: Vec, k: int) -> Padded:
     """Per row, the ``k`` masked entries nearest to ``origin`` ``(N,3)`` (in a stable order)."""
     if p.values.shape[1] <= k:
         return p
-    dist = np.where(p.mask, _norm(p.values - origin[:, None, :]), np.inf)
+    dist = np.where(p.mask, forces.norm(p.values - origin[:, None, :]), np.inf)
     order = np.argsort(dist, axis=1, kind="stable")[:, :k]
     rows = np.arange(len(order))[:, None]
     return Padded(p.values[rows, order], p.mask[rows, order])
@@ -202,10 +186,10 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
         found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
         prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
     now = obs.nbr_vel
-    num = _norm(now - prev_v)
-    den = _norm(now) + _norm(prev_v)
+    num = forces.norm(now - prev_v)
+    den = forces.norm(now) + forces.norm(prev_v)
     delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
-    moving = np.maximum(_norm(now), _norm(prev_v)) > min_speed
+    moving = np.maximum(forces.norm(now), forces.norm(prev_v)) > min_speed
     if min_speed == 0:
         moving[:] = True
     return np.any(found.reshape(n, k) & near & moving & (delta > delta_th), axis=1)
@@ -227,7 +211,7 @@ class SwarmController:
         mem = self.memory
         own = obs.position[:, None, :]
         pred_world = obs.predators.values + own
-        dist = np.where(obs.predators.mask, _norm(obs.predators.values), np.inf)
+        dist = np.where(obs.predators.mask, forces.norm(obs.predators.values), np.inf)
         seen = obs.predators.mask & (dist < esc.d_e2)
         any_seen = seen.any(axis=1)
         any_pred = obs.predators.mask.any(axis=1)
@@ -270,7 +254,7 @@ class SwarmController:
         if self.communication:  # 4.5
             rep = obs.reported
             rep_any = rep.mask.any(axis=1)
-            near = rep.mask & (_norm(rep.values - own) < esc.d_e2)
+            near = rep.mask & (forces.norm(rep.values - own) < esc.d_e2)
             near_sel = rep_any & near.any(axis=1) & ~decided
             by_msg |= near_sel
             assign(near_sel, ACTIVE, _nearest(Padded(rep.values, near), obs.position, MAX_REPORTED))
@@ -285,7 +269,7 @@ class SwarmController:
             if esc.passive_trigger is PassiveTrigger.LED_CODE:
                 evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
             else:
-                near_nb = obs.nbr_mask & (_norm(obs.nbr_rel) < self.params.r_b)
+                near_nb = obs.nbr_mask & (forces.norm(obs.nbr_rel) < self.params.r_b)
                 evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
@@ -302,7 +286,7 @@ class SwarmController:
         p = self.params
         n = self.n
         coh, sep = _mode_params(p, mode)
-        dist, unit = _units(obs.nbr_rel)
+        dist, unit = forces.unit_vectors(obs.nbr_rel)
         near = obs.nbr_mask & (dist < p.r_b)  # section 2.1
         count = near.sum(axis=1)
         inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
@@ -316,13 +300,13 @@ class SwarmController:
         if p.obstacle is not None and obs.obstacles.values.shape[1]:
             po = p.obstacle
             pts, m = obs.obstacles.values, obs.obstacles.mask
-            d_o, u_o = _units(pts)
+            d_o, u_o = forces.unit_vectors(pts)
             p_o2 = np.where(d_o > po.r_o + po.l_min, d_o - po.r_o, po.l_min)  # (2.19)
             inv = np.where(p_o2 < po.d_o_max, 1.0 / np.sqrt(p_o2) - 1.0 / np.sqrt(po.d_o_max), 0.0)
             v = obs.velocity[:, None, :]
             v_p = v - np.einsum("npi,ni->np", u_o, obs.velocity)[..., None] * u_o  # (2.20), (2.21)
-            tol = 1e-9 * _norm(obs.velocity)[:, None]
-            _, v_pu = _units(v_p, tol)
+            tol = 1e-9 * forces.norm(obs.velocity)[:, None]
+            _, v_pu = forces.unit_vectors(v_p, tol)
             w = np.where(m, inv, 0.0)
             cnt = m.sum(axis=1)
             # (2.17) and (2.22) summed over the points with their gains as weights, then (2.25).
@@ -331,13 +315,13 @@ class SwarmController:
         f_e = np.zeros((n, 3))
         if p.escape is not None and predators.values.shape[1] and predators.mask.any():
             rel = predators.values - obs.position[:, None, :]
-            d_e, u_e = _units(rel)
+            d_e, u_e = forces.unit_vectors(rel)
             eps = forces.escape_gain(d_e, p.escape.force)
             cnt = predators.mask.sum(axis=1)
             f_e = -_masked_sum(eps[..., None] * u_e, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_f = np.zeros((n, 3))
         if p.following is not None and (mode == PASSIVE).any():
-            speed, u_v = _units(obs.nbr_vel)
+            speed, u_v = forces.unit_vectors(obs.nbr_vel)
             fp = p.following
             eps = fp.k_f * np.log(fp.k_v * speed + fp.d_f)  # (4.6)
             f_f = _masked_sum(eps[..., None] * u_v, near) * inv_count  # (4.5)

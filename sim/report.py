@@ -49,6 +49,19 @@ def log_frame(result: SimResult) -> pd.DataFrame:
     return pd.concat([swarm, predator], ignore_index=True)
 
 
+def _finish(fig, ax, title: str, path: Path, files: list[Path], ylabel: str = "d [m]") -> None:
+    """Label a time plot, save it to ``path`` and remember it in ``files``."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path)
+
+
 def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     """Thesis-style figures: positions, distances to the predator, between MAVs, to obstacles."""
     import matplotlib
@@ -105,14 +118,8 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
         if metrics.get(key) is not None:
             ax.axvline(metrics[key], color=colour, lw=1, label=key)
     ax.set_ylim(0, min(60, np.nanmax(d) * 1.05 if np.isfinite(np.nanmax(d)) else 60))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("d [m]")
-    ax.set_title(f"{name}: distance of each MAV to the predator")
     ax.legend(ncol=4, fontsize=8)
-    fig.tight_layout()
-    files.append(out / "predator_distance.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, f"{name}: distance of each MAV to the predator", out / "predator_distance.png", files)
 
     n = log.position.shape[1]
     if n > 1:
@@ -125,14 +132,8 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
         ax.plot(t, np.nanmin(dd, axis=1), "k", lw=2, label="min")
         ax.axhline(2 * result.scenario.spec.swarm.limits.radius, color="r", ls=":", label="collision")
         ax.set_ylim(0, min(30, np.nanmax(dd)))
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("d [m]")
-        ax.set_title(f"{name}: distances between MAVs")
         ax.legend()
-        fig.tight_layout()
-        files.append(out / "agent_distance.png")
-        fig.savefig(files[-1], dpi=110)
-        plt.close(fig)
+        _finish(fig, ax, f"{name}: distances between MAVs", out / "agent_distance.png", files)
 
     if len(result.obstacles.cylinders) or len(result.obstacles.boxes):
         do = wl.surface_distance(log.position.reshape(-1, 3), result.obstacles).reshape(d.shape)
@@ -140,14 +141,9 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
         ax.plot(t, np.where(log.flying, do, np.nan), lw=0.8, alpha=0.6)
         ax.plot(t, np.nanmin(np.where(log.flying, do, np.nan), axis=1), "k", lw=2, label="min")
         ax.set_ylim(0, 20)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("d [m]")
-        ax.set_title(f"{name}: distance of each MAV to the nearest obstacle")
         ax.legend()
-        fig.tight_layout()
-        files.append(out / "obstacle_distance.png")
-        fig.savefig(files[-1], dpi=110)
-        plt.close(fig)
+        _finish(fig, ax, f"{name}: distance of each MAV to the nearest obstacle",
+                out / "obstacle_distance.png", files)
     return files
 
 

@@ -173,8 +173,6 @@ class FrequencyMatcher:
         rises = np.nonzero(np.diff(b) == 1)[0]
         if len(rises) >= 2:
             return self.fps * (len(rises) - 1) / (rises[-1] - rises[0])
-        if b.all() and self.freq.max() >= self.fps / 2 - 1e-9:
-            return None
         return None
 
     def match(self, bits: list[list[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

@@ -49,6 +49,17 @@ def blob_centroids(image: np.ndarray, threshold: int) -> tuple[np.ndarray, np.nd
     return cent, labels, sums[1:]
 
 
+def lit_led_blobs(frame: Frame, threshold: int):
+    """Truth pixels ``(k,2)`` of the lit, visible LEDs, blob centroids, and the blob label
+    (0: none) under each LED."""
+    tr = frame.truth
+    sel = np.nonzero(tr.on & tr.visible)[0]
+    uv = tr.uv[sel]
+    cent, labels, _ = blob_centroids(frame.image, threshold)
+    pix = np.round(uv).astype(int)
+    return sel, uv, cent, labels[pix[:, 1], pix[:, 0]]
+
+
 def led_errors(frame: Frame, threshold: int = 40, same_spot_px: float = 0.5,
                crowd_px: float = 4.0):
     """Distances (px) between each lit, visible LED's truth pixel and the centroid of the
@@ -61,11 +72,7 @@ def led_errors(frame: Frame, threshold: int = 40, same_spot_px: float = 0.5,
     n_crowded, fluxes of the uncrowded LEDs that fall in no blob).
     """
     tr = frame.truth
-    sel = np.nonzero(tr.on & tr.visible)[0]
-    uv = tr.uv[sel]
-    cent, labels, _ = blob_centroids(frame.image, threshold)
-    pix = np.round(uv).astype(int)
-    lab = labels[pix[:, 1], pix[:, 0]]
+    sel, uv, cent, lab = lit_led_blobs(frame, threshold)
     gap = np.linalg.norm(uv[:, None, :] - uv[None, :, :], axis=2)
     other_spot = gap > same_spot_px
     merged = np.any(other_spot & (lab[:, None] == lab[None, :]) & (lab[:, None] > 0), axis=1)
@@ -81,12 +88,7 @@ def merged_offsets(frame: Frame, threshold: int = 40) -> np.ndarray:
     """For each blob holding lit LEDs at several spots: the distance (px) from its centroid
     to the convex hull of those spots (0 inside). A merged blob's centroid lies in the
     hull of its LEDs' truth pixels when each LED is drawn where its truth says."""
-    tr = frame.truth
-    sel = np.nonzero(tr.on & tr.visible)[0]
-    uv = tr.uv[sel]
-    cent, labels, _ = blob_centroids(frame.image, threshold)
-    pix = np.round(uv).astype(int)
-    lab = labels[pix[:, 1], pix[:, 0]]
+    _, uv, cent, lab = lit_led_blobs(frame, threshold)
     out = []
     for comp in np.unique(lab[lab > 0]):
         spots = uv[lab == comp]
