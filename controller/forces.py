@@ -77,11 +77,9 @@ def cohesion_gain(distance: ArrayLike, p: CohesionParams) -> Vec:
     # (2.4); at p2 == d_min both of the first two branches give 0, so it joins the first;
     # the log branch is evaluated only where its argument is >= 1.
     log_arg = p.k_3c * np.maximum(p2 - p.d_c, 0.0) + 1.0
-    return np.select(
-        [p2 <= p.d_min, p2 < p.d_c],
-        [0.0, p.k_1c * (p2 - p.d_min) ** 2],
-        p.k_2c * np.log(log_arg) + c,
-    )
+    # Nested np.where rather than np.select: same branches, half the overhead on small arrays.
+    return np.where(p2 <= p.d_min, 0.0,
+                    np.where(p2 < p.d_c, p.k_1c * (p2 - p.d_min) ** 2, p.k_2c * np.log(log_arg) + c))
 
 
 def cohesion(rel_pos: ArrayLike, p: CohesionParams) -> Vec:
@@ -100,11 +98,9 @@ def separation_gain(distance: ArrayLike, p: SeparationParams) -> Vec:
     inv_d_max = 1.0 / np.sqrt(p.d_max)
     c = p.k_1s * (p.d_s - p.d_max) ** 2 - p.k_2s * (1.0 / np.sqrt(p.d_s) - inv_d_max)  # (2.13)
     # (2.11); the branches are continuous at d_S and d_max, so the boundaries' side is moot.
-    return np.select(
-        [p2 >= p.d_max, p2 > p.d_s],
-        [0.0, p.k_1s * (p2 - p.d_max) ** 2],
-        p.k_2s * (1.0 / np.sqrt(p2) - inv_d_max) + c,
-    )
+    return np.where(p2 >= p.d_max, 0.0,
+                    np.where(p2 > p.d_s, p.k_1s * (p2 - p.d_max) ** 2,
+                             p.k_2s * (1.0 / np.sqrt(p2) - inv_d_max) + c))
 
 
 def separation(rel_pos: ArrayLike, p: SeparationParams) -> Vec:

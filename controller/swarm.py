@@ -186,13 +186,14 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
         found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
         prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
     now = obs.nbr_vel
+    speed_now, speed_prev = forces.norm(now), forces.norm(prev_v)
     num = forces.norm(now - prev_v)
-    den = forces.norm(now) + forces.norm(prev_v)
+    den = speed_now + speed_prev
     delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
-    moving = np.maximum(forces.norm(now), forces.norm(prev_v)) > min_speed
-    if min_speed == 0:
-        moving[:] = True
-    return np.any(found.reshape(n, k) & near & moving & (delta > delta_th), axis=1)
+    evidence = found.reshape(n, k) & near & (delta > delta_th)
+    if min_speed > 0:
+        evidence &= np.maximum(speed_now, speed_prev) > min_speed
+    return np.any(evidence, axis=1)
 
 
 class SwarmController:

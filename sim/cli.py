@@ -50,6 +50,8 @@ def _sim_run(args: argparse.Namespace) -> int:
     from sim.report import write_outputs
     from sim.scenario import load_sim_scenario
 
+    if args.video_speed <= 0:
+        raise ValueError(f"--video-speed must be positive, got {args.video_speed}")
     scenario = load_sim_scenario(args.scenario)
     if args.sensing is not None:
         from sim.scenario import parse
@@ -60,6 +62,11 @@ def _sim_run(args: argparse.Namespace) -> int:
     result = Simulation(scenario, seed=args.seed).run(progress=not args.quiet)
     metrics = compute(result)
     files = write_outputs(result, metrics, args.out, with_plots=not args.no_plots)
+    if args.video:
+        from sim.video import write_video
+
+        files.append(write_video(result, Path(args.out) / "run.mp4", speed=args.video_speed,
+                                 progress=not args.quiet))
     c = metrics["collisions"]
 
     def f(key: str) -> str:
@@ -192,6 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sensing fidelity: states sharing, the statistical UVDAR model, or "
                         "rendered and decoded UV frames")
     q.add_argument("--no-plots", action="store_true", help="skip the plots")
+    q.add_argument("--video", action="store_true", help="also write a top-down video, DIR/run.mp4")
+    q.add_argument("--video-speed", type=float, default=1.0, help="video playback speed, x real time")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_sim_run)
     q = simsub.add_parser("sweep", help="scenarios x seeds x parameter grids on Dask",

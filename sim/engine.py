@@ -138,6 +138,7 @@ class StatesSharing:
         self.seers[: n if sc.spec.predator.seen_by == "all" else 1] = True
         self.r_sense = sc.params.r_b * 1.2
         self.k = min(sc.spec.max_neighbours, n - 1)
+        self._slot_ids: NDArray[np.int64] | None = None  # fixed neighbour slots of small swarms
         self.last_decision: SwarmDecision | None = None
         self.dropouts = [(d.mav, d.start, d.end) for d in sc.spec.faults.dropouts]
         self.trackers = [NeighbourTracker() for _ in range(n)] if sc.spec.tracking == "kalman" else None
@@ -153,7 +154,7 @@ class StatesSharing:
             pts, mask = wl.nearest_points_many(state.mavs.p, state.obstacles, spec.lidar_range)
             if predator_as_obstacle:
                 rel = state.predator.p[0] - state.mavs.p
-                d = np.linalg.norm(rel, axis=1, keepdims=True)
+                d = np.sqrt(np.einsum("ni,ni->n", rel, rel))[:, None]
                 surf = rel * (1 - r_pred / np.maximum(d, 1e-9))
                 pts = np.concatenate([pts, surf[:, None, :]], axis=1)
                 mask = np.concatenate([mask, d < spec.lidar_range], axis=1)
@@ -193,8 +194,8 @@ class StatesSharing:
             if a <= t < b:
                 valid[mav] = False
         ids = np.where(valid, idx_safe, -1)
-        rel = sent_p[idx_safe] - gps[:, None, :]
-        nv = sent_v[idx_safe]
+        rel = np.take(sent_p, idx_safe, axis=0) - gps[:, None, :]
+        nv = np.take(sent_v, idx_safe, axis=0)
         if self.trackers is not None:
             rel, nv = self._track(t, ids, sent_p, gps)
         predators = self._shared_predator(state, gps)
@@ -211,7 +212,8 @@ class StatesSharing:
         if not self.sc.params.has_escape:
             return Padded(np.zeros((n, 0, 3)), np.zeros((n, 0), bool))
         pred_rel = state.predator.p[0] + self.rng.normal(0.0, spec.gps_noise, 3) - own
-        sees = self.seers & state.flying & (np.linalg.norm(pred_rel, axis=1) < spec.predator.detection_range)
+        in_range = np.einsum("ni,ni->n", pred_rel, pred_rel) < spec.predator.detection_range**2
+        sees = self.seers & state.flying & in_range
         return Padded(pred_rel[:, None, :], sees[:, None])
 
     def _candidates(self, p: Vec) -> tuple[Vec, NDArray[np.int64]]:
@@ -222,10 +224,13 @@ class StatesSharing:
         if n <= 256 and n - 1 <= self.k:
             # Small swarms: every other MAV has a fixed column (id order), masked by range, so
             # each neighbour keeps its slot from step to step.
-            d = cdist(p, p)
-            off = ~np.eye(n, dtype=bool)
-            d_off = d[off].reshape(n, n - 1)
-            idx = np.broadcast_to(np.arange(n), (n, n))[off].reshape(n, n - 1)
+            # Dropping the diagonal of an (n,n) array: its flat form without the first element,
+            # cut into rows of n+1, starts each row with the n-1 off-diagonal entries.
+            d_off = cdist(p, p).reshape(-1)[1:].reshape(n - 1, n + 1)[:, :-1].reshape(n, n - 1)
+            if self._slot_ids is None or len(self._slot_ids) != n:
+                ids = np.broadcast_to(np.arange(n), (n, n)).reshape(-1)[1:]
+                self._slot_ids = ids.reshape(n - 1, n + 1)[:, :-1].reshape(n, n - 1).copy()
+            idx = self._slot_ids
             within = d_off < self.r_sense
             return np.where(within, d_off, np.inf), np.where(within, idx, n)
         dist, idx = cKDTree(p).query(p, k=self.k + 1, distance_upper_bound=self.r_sense)

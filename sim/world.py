@@ -125,7 +125,7 @@ def nearest_points_many(positions: Vec, obstacles: Obstacles, max_range: float =
     cyl = obstacles.cylinders
     if len(cyl):
         dxy = positions[:, None, :2] - cyl[None, :, :2]
-        n = np.linalg.norm(dxy, axis=2, keepdims=True)
+        n = np.sqrt(np.einsum("nmi,nmi->nm", dxy, dxy))[..., None]
         surf = cyl[None, :, :2] + dxy * (cyl[None, :, 2:3] / np.maximum(n, 1e-9))
         z = np.clip(positions[:, None, 2], cyl[None, :, 3], cyl[None, :, 4])
         parts.append(np.concatenate([surf, z[..., None]], axis=2) - positions[:, None, :])
@@ -136,7 +136,7 @@ def nearest_points_many(positions: Vec, obstacles: Obstacles, max_range: float =
     if not parts:
         return np.zeros((len(positions), 0, 3)), np.zeros((len(positions), 0), dtype=bool)
     pts = np.concatenate(parts, axis=1)
-    return pts, np.linalg.norm(pts, axis=2) < max_range
+    return pts, np.einsum("nmi,nmi->nm", pts, pts) < max_range**2
 
 
 def surface_distance(points: Vec, obstacles: Obstacles) -> Vec:
