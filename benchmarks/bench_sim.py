@@ -6,9 +6,9 @@ and 10 Hz control; neighbours come from a scipy cKDTree (at most 64 per MAV). Al
 the built-in ``matlab-50`` scenario (50 MAVs between trees, 40 s) end to end.
 
 With ``--sensing render`` (every MAV's two UV cameras rendered at 60 Hz and decoded), it
-reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10 and 26 MAVs (26:
-the most the Manchester code set tells apart), how the time splits into rendering,
-decoding and the rest (control, physics).
+reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10, 30 and 100 MAVs
+(beyond 26, the most the real Manchester code set tells apart, generated 20-bit codes), how
+the time splits into rendering, decoding and the rest (control, physics).
 
 Run: ``python benchmarks/bench_sim.py [--quick] [--out FILE]``
 """
@@ -78,13 +78,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = [timed(swarm_scenario(n, d)) for n, d in sizes]
     matlab = timed(load_sim_scenario("matlab-50"))
     uvdar4 = timed(load_sim_scenario("four-uvdar-one-nocomm"))
-    render = [render_run(n, d) for n, d in ([(4, 10.0), (10, 3.0), (26, 1.0)] if not args.quick
-                                            else [(4, 3.0), (10, 1.0)])]
+    render = [render_run(n, d) for n, d in ([(4, 10.0), (10, 3.0), (30, 1.0), (100, 0.5)] if not args.quick
+                                            else [(4, 3.0), (10, 1.0), (30, 0.3)])]
     render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     render4["sensing"] = "render"
     result = {"scaling": rows, "matlab_50": matlab, "four_uvdar_one_nocomm_model": uvdar4,
               "four_uvdar_one_nocomm_render": timed(parse(render4)), "render_scaling": render,
-              "render_limit": "the Manchester code set tells 26 MAVs apart (28 codes, 2 reserved)",
+              "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "
+                              "generated 20-bit codes of cyclic Hamming distance 3",
               "quick": args.quick}
     write_result(args.out, result)
     return 0

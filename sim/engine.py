@@ -10,7 +10,7 @@ World frame, metres, seconds.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -300,6 +300,11 @@ class Simulation:
                 kind = UvdarRenderSensing
             sensing = kind(sc, self.channel, np.random.default_rng(self.seed + 2), self.control_dt)
         self.sensing = sensing
+        self.cnn = None
+        if spec.predator.sensing == "cnn" and sc.params.has_escape:
+            from sim.sensing_cnn import CnnPredatorSensing
+
+            self.cnn = CnnPredatorSensing(seed=self.seed)
         self._record = getattr(sensing, "record", None)  # sensing that renders needs the motion
         self.controller = SwarmController(n, sc.params, spec.communication)
         self.policy = make_predator_policy(sc, self.seed, self.physics_dt)
@@ -317,6 +322,10 @@ class Simulation:
 
     def _control(self, t: float) -> NDArray[np.int8]:
         obs = self.sensing.perceive(self.state, t)
+        if self.cnn is not None:  # the predator by the CNN on rendered RGB frames instead
+            s = self.state
+            obs = replace(obs, predators=self.cnn.perceive(s.mavs.p, self.sensing.seers & s.flying,
+                                                           s.predator.p[0], s.predator.v[0], s.obstacles))
         decision = self.controller.step(obs, t, escape_enabled=t >= self.sc.spec.escape_after)
         if isinstance(self.sensing, StatesSharing):
             self.sensing.last_decision = decision

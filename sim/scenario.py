@@ -90,8 +90,9 @@ class PredatorSpec(Strict):
     behaviour: BehaviourSpec
     limits: LimitsSpec = LimitsSpec(v_max=6.0, a_max=4.0, radius=0.5)
     seen_by: Literal["all", "one"] = "all"
-    # UVDAR sensing: the predator by its own UVDAR code, or by states sharing (thesis A.1, A.2)
-    sensing: Literal["uvdar", "states"] = "uvdar"
+    # UVDAR sensing: the predator by its own UVDAR code, or by states sharing (thesis A.1, A.2);
+    # cnn (any sensing): by the CNN detector on rendered RGB frames (sim.sensing_cnn)
+    sensing: Literal["uvdar", "states", "cnn"] = "uvdar"
     detection_range: PositiveFloat = 100.0  # m, states sharing of its position
 
 

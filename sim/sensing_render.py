@@ -26,7 +26,7 @@ from synth_data import scene as sc
 from synth_data.analytic import AnalyticRenderer, SensorParams
 from uvdar.camera import default_rig
 from uvdar.decode import DecoderParams, UvdarDecoder, fuse_rig
-from uvdar.markers import CodeBook, load_codes, load_layout
+from uvdar.markers import CodeBook, generate_codes, load_codes, load_layout
 
 Vec = NDArray[np.float64]
 FPS = 60.0
@@ -78,10 +78,12 @@ class UvdarRenderSensing(UvdarModelSensing):
         super().__init__(sc_, channel, rng, control_dt)
         n = sc_.spec.swarm.count
         codes = load_codes(bit_rate=FPS)
+        if n > len(CodeBook(codes).identities):
+            # More MAVs than the real Manchester set tells apart (26): generated 20-bit cyclic
+            # codes of Hamming distance 3 (uvdar.markers.generate_codes), two kept for the
+            # active-mode and predator codes.
+            codes = generate_codes(n + 2, length=20, bit_rate=FPS)
         self.book = CodeBook(codes)
-        if n > len(self.book.identities):
-            raise ValueError(f"render sensing tells {len(self.book.identities)} MAVs apart; "
-                             f"the swarm has {n}")
         self.identity = np.asarray(self.book.identities[:n])
         self.history = History()
         obstacles = make_world(sc_)

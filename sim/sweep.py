@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -140,37 +141,49 @@ def summarise(results: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def dask_results(fn: Callable[[Any], Any], items: list, keys: list[str], scheduler: str | None = None,
+                 workers: int = 2, progress: bool = True, desc: str = "tasks", total: int | None = None
+                 ) -> Iterator[Any]:
+    """``fn(item)`` for every item on a Dask cluster (a local one of ``workers`` single-thread
+    processes unless ``scheduler`` names one), yielded as they finish, with a progress bar
+    over ``total`` (default: the items; more when some were done before)."""
+    from dask.distributed import Client, LocalCluster, as_completed
+    from tqdm import tqdm
+
+    total = len(items) if total is None else total
+    if not items:
+        return
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(scheduler if scheduler is not None else cluster)
+    try:
+        futures = [client.submit(fn, item, key=key, pure=False) for item, key in zip(items, keys)]
+        with tqdm(total=total, initial=total - len(items), desc=desc, unit="task",
+                  disable=not progress) as bar:
+            for fut in as_completed(futures):
+                yield fut.result()
+                bar.update(1)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run_sweep(tasks: list[Task], out_dir: str | Path, scheduler: str | None = None,
               workers: int = 2, progress: bool = True) -> pd.DataFrame:
     """Run the tasks not done yet on a Dask cluster (a local one unless ``scheduler`` names
     one), then gather every run of ``out_dir`` into results.parquet and summary.csv."""
-    from dask.distributed import Client, LocalCluster, as_completed
-    from tqdm import tqdm
-
     out = Path(out_dir)
     runs = out / "runs"
     runs.mkdir(parents=True, exist_ok=True)
     todo = [t for t in tasks if not (runs / f"{t.key}.json").exists()]
-    if todo:
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-        client = Client(scheduler if scheduler is not None else cluster)
-        try:
-            futures = [client.submit(run_task, t, key=f"run-{t.key}", pure=False) for t in todo]
-            with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="sweep", unit="run",
-                      disable=not progress) as bar:
-                for fut in as_completed(futures):
-                    row = fut.result()
-                    tmp = runs / f"{row['key']}.json.partial"
-                    tmp.write_text(json.dumps(row, default=float) + "\n")
-                    tmp.replace(runs / f"{row['key']}.json")
-                    bar.update(1)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+    for row in dask_results(run_task, todo, [f"run-{t.key}" for t in todo], scheduler, workers, progress,
+                            desc="sweep", total=len(tasks)):
+        tmp = runs / f"{row['key']}.json.partial"
+        tmp.write_text(json.dumps(row, default=float) + "\n")
+        tmp.replace(runs / f"{row['key']}.json")
     wanted = {t.key for t in tasks}
     rows = [json.loads(f.read_text()) for f in sorted(runs.glob("*.json")) if f.stem in wanted]
     results = pd.DataFrame(rows)

@@ -41,16 +41,17 @@ _FACES = {
 _ALBEDO_MAX = 64.0  # DN per ms that a red value of 255 stands for
 
 
-_OFFSCREEN: dict[int, object] = {}
+_OFFSCREEN: dict[tuple[int, int], object] = {}
 
 
-def _offscreen(pyrender, size: int):
-    """One EGL offscreen renderer per face size for the whole process: pyrender's EGL
+def _offscreen(pyrender, width: int, height: int | None = None):
+    """One EGL offscreen renderer per image size for the whole process: pyrender's EGL
     platform terminates the shared display when any renderer is deleted, which breaks
     every other one."""
-    if size not in _OFFSCREEN:
-        _OFFSCREEN[size] = pyrender.OffscreenRenderer(size, size)
-    return _OFFSCREEN[size]
+    key = (width, width if height is None else height)
+    if key not in _OFFSCREEN:
+        _OFFSCREEN[key] = pyrender.OffscreenRenderer(*key)
+    return _OFFSCREEN[key]
 
 
 def _import_pyrender():

@@ -32,8 +32,8 @@ class FrameSource:
     count: int | None
     topic: str | None = None  # ROS bags: the image topic
 
-    def frames(self) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
-        """(timestamp or None, mono 8-bit frame) in order."""
+    def frames(self, color: bool = False) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
+        """(timestamp or None, 8-bit frame) in order: mono, or RGB ``(H,W,3)`` with ``color``."""
         if self.kind == "video":
             cap = cv2.VideoCapture(str(self.path))
             try:
@@ -41,18 +41,27 @@ class FrameSource:
                     ok, img = cap.read()
                     if not ok:
                         break
-                    yield None, img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+                    yield None, _convert(img, "bgr", color)
             finally:
                 cap.release()
         elif self.kind == "images":
             for f in _images(self.path):
-                img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+                img = cv2.imread(str(f), cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
                 if img is None:
                     raise ValueError(f"{f}: not a readable image")
-                yield None, img
+                yield None, _convert(img, "bgr", color)
         else:
             assert self.topic is not None
-            yield from _bag_frames(self.path, self.topic)
+            yield from _bag_frames(self.path, self.topic, color)
+
+
+def _convert(img: NDArray[np.uint8], order: str, color: bool) -> NDArray[np.uint8]:
+    """A decoded frame (mono, or 3 channels in ``order`` bgr/rgb) as mono or RGB."""
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB) if color else img
+    if color:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if order == "bgr" else np.ascontiguousarray(img)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if order == "bgr" else cv2.COLOR_RGB2GRAY)
 
 
 def _images(folder: Path) -> list[Path]:
@@ -86,7 +95,8 @@ def open_source(path: str | Path, topic: str | None = None) -> FrameSource:
     raise ValueError(f"{p}: unknown input kind")
 
 
-def _bag_frames(path: Path, topic: str) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
+def _bag_frames(path: Path, topic: str, color: bool = False
+                ) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
     try:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
@@ -106,27 +116,27 @@ def _bag_frames(path: Path, topic: str) -> Iterator[tuple[float | None, NDArray[
         for conn, stamp, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             empty = False
-            yield stamp * 1e-9, _image_message(msg)
+            yield stamp * 1e-9, _image_message(msg, color)
         if empty:
             raise ValueError(f"{path}: topic '{topic}' holds no messages")
     finally:
         reader.close()
 
 
-def _image_message(msg) -> NDArray[np.uint8]:
+def _image_message(msg, color: bool = False) -> NDArray[np.uint8]:
     data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
     if hasattr(msg, "encoding"):  # sensor_msgs/Image
         h, w, step = int(msg.height), int(msg.width), int(msg.step)
         img = data.reshape(h, step)
         if msg.encoding in ("mono8", "8UC1"):
-            return np.ascontiguousarray(img[:, :w])
+            return _convert(np.ascontiguousarray(img[:, :w]), "bgr", color)
         if msg.encoding in ("bgr8", "rgb8"):
-            return cv2.cvtColor(img[:, : 3 * w].reshape(h, w, 3), cv2.COLOR_BGR2GRAY)
+            return _convert(img[:, : 3 * w].reshape(h, w, 3), msg.encoding[:3], color)
         raise ValueError(f"unsupported image encoding '{msg.encoding}'")
-    img = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)  # sensor_msgs/CompressedImage
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)  # CompressedImage
     if img is None:
         raise ValueError("corrupt compressed image message")
-    return img
+    return _convert(img, "bgr", color)
 
 
 def rows(est: TargetEstimates, camera: str) -> list[list]:

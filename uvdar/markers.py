@@ -189,6 +189,48 @@ def load_codes(path: str | Path = DEFAULT_CODES, bit_rate: float = 60.0) -> Code
     return CodeSet(bits=tuple(np.asarray(b, dtype=bool) for b in bits), bit_rate=bit_rate)
 
 
+def _max_cyclic_run(bits: NDArray[np.bool_]) -> int:
+    """Longest run of equal bits in a cyclic sequence."""
+    if bits.all() or not bits.any():
+        return len(bits)
+    start = int(np.nonzero(bits != bits[-1])[0][0])  # rotate so that a run starts at 0
+    b = np.roll(bits, -start)
+    edges = np.nonzero(np.diff(b.astype(np.int8)))[0]
+    runs = np.diff(np.concatenate([[-1], edges, [len(b) - 1]]))
+    return int(runs.max())
+
+
+def generate_codes(count: int, length: int = 20, min_distance: int = 3, max_run: int = 3, seed: int = 0,
+                   bit_rate: float = 60.0, attempts: int = 200_000) -> CodeSet:
+    """``count`` cyclic blink sequences of ``length`` bits in the manner of the UVDAR
+    sequence files (e.g. ``TBS-L14-P0.5-HD3-NO3-NZ3``): every rotation of every code is at
+    least ``min_distance`` bits from every rotation of every other code and from its own
+    other rotations, no run of equal bits is longer than ``max_run``, half the bits are on.
+    Found by a seeded greedy search; ValueError if ``attempts`` candidates are not enough."""
+    if count < 1 or length < 4 or min_distance < 1 or max_run < 1:
+        raise ValueError("count >= 1, length >= 4, min_distance >= 1 and max_run >= 1 are needed")
+    rng = np.random.default_rng(seed)
+    shifts = np.arange(length)
+    rotations = np.zeros((0, length), dtype=bool)  # every rotation of every accepted code
+    codes: list[NDArray[np.bool_]] = []
+    for _ in range(attempts):
+        c = np.zeros(length, dtype=bool)
+        c[rng.choice(length, length // 2, replace=False)] = True
+        if _max_cyclic_run(c) > max_run:
+            continue
+        own = np.stack([np.roll(c, k) for k in shifts])
+        if (own[1:] != c).sum(axis=1).min() < min_distance:
+            continue  # a rotation of itself would be confused with another phase
+        if len(rotations) and (rotations != c).sum(axis=1).min() < min_distance:
+            continue
+        codes.append(c)
+        rotations = np.vstack([rotations, own])
+        if len(codes) == count:
+            return CodeSet(bits=tuple(codes), bit_rate=bit_rate)
+    raise ValueError(f"found only {len(codes)} of {count} codes of {length} bits with distance "
+                     f"{min_distance}; allow longer codes")
+
+
 @dataclass(frozen=True, eq=False)
 class CodeBook:
     """Which codes each MAV shows: identity, the shared active-mode code f_AM, the predator's.

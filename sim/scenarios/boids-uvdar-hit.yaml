@@ -6,7 +6,7 @@ table: '5.12'
 duration: 40.0
 seed: 0
 params: boids-uvdar
-sensing: model
+sensing: render  # the UVDAR pipeline in the loop; --sensing model for the fitted sensor
 obstacle_sensing: ideal
 swarm:
   count: 4

@@ -7,7 +7,7 @@ duration: 176.0
 seed: 0
 params: experiment-comm
 communication: true
-sensing: model
+sensing: render  # the UVDAR pipeline in the loop; --sensing model for the fitted sensor
 obstacle_sensing: ideal
 swarm:
   count: 3

@@ -7,7 +7,7 @@ duration: 254.0
 seed: 0
 params: experiment-nocomm
 communication: false
-sensing: model
+sensing: render  # the UVDAR pipeline in the loop; --sensing model for the fitted sensor
 obstacle_sensing: ideal
 swarm:
   count: 3

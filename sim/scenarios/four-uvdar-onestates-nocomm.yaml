@@ -7,7 +7,7 @@ duration: 40.0
 seed: 0
 params: gazebo-4-uvdar
 communication: false
-sensing: model
+sensing: render  # the UVDAR pipeline in the loop; --sensing model for the fitted sensor
 swarm:
   count: 4
   formation: grid

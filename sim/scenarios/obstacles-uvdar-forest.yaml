@@ -6,7 +6,7 @@ table: B.7
 duration: 40.0
 seed: 0
 params: obstacles-4-uvdar
-sensing: model
+sensing: render  # the UVDAR pipeline in the loop; --sensing model for the fitted sensor
 swarm:
   count: 4
   formation: grid

@@ -38,7 +38,10 @@ def test_builtins_are_there_and_load():
 @pytest.mark.parametrize("name", sorted(THESIS_SCENARIOS - {"matlab-50"})
                          + ["four-uvdar-one-nocomm", "obstacles-uvdar-forest", "four-uvdar-onestates-nocomm"])
 def test_every_builtin_runs_without_nan(name):
-    result = Simulation(shortened(name, 20.0)).run()
+    # UVDAR scenarios default to render sensing; here the fitted model keeps CI fast (render
+    # sensing closes the loop in its own tests below and in the demo).
+    changes = {"sensing": "model"} if "uvdar" in name else {}
+    result = Simulation(shortened(name, 20.0, **changes)).run()
     assert np.isfinite(result.log.position).all() and result.nan_events == 0
     m = compute(result)
     assert m["t_s"] is not None  # the predator reaches the swarm within 20 s
@@ -152,16 +155,16 @@ UVDAR_SCENARIOS = ["four-uvdar-all-comm", "four-uvdar-all-nocomm", "four-uvdar-o
                    "obstacles-uvdar-house", "obstacles-uvdar-forest"]
 
 
-def test_uvdar_model_scenarios_are_built_in():
+def test_uvdar_scenarios_are_built_in_with_render_sensing():
     assert set(UVDAR_SCENARIOS) <= set(builtin_scenarios())
-    assert all(load_sim_scenario(n).spec.sensing == "model" for n in UVDAR_SCENARIOS)
+    assert all(load_sim_scenario(n).spec.sensing == "render" for n in UVDAR_SCENARIOS)
 
 
 @pytest.mark.slow
 def test_passive_mode_without_communication_through_the_active_code():
     """Thesis 4.4.2: one MAV sees the predator; the others turn Passive on its LED code."""
-    nocomm = compute(Simulation(shortened("four-uvdar-one-nocomm", 22.0)).run())
-    comm = compute(Simulation(shortened("four-uvdar-one-comm", 22.0)).run())
+    nocomm = compute(Simulation(shortened("four-uvdar-one-nocomm", 22.0, sensing="model")).run())
+    comm = compute(Simulation(shortened("four-uvdar-one-comm", 22.0, sensing="model")).run())
     assert nocomm["t_e"] is not None and nocomm["t_r"] is not None  # everybody escaped
     assert comm["t_r"] < nocomm["t_r"]
     for m in (comm, nocomm):
@@ -202,3 +205,33 @@ def test_render_sensing_closes_the_loop_through_the_uvdar_pipeline():
     assert m["t_d"] is not None and m["t_e"] is not None  # detected, and everybody escaping
     assert m["collisions"]["mav_predator"] == 0
     assert m["real_time_factor"] > 0.5
+
+
+def test_render_sensing_beyond_the_manchester_set_identifies_high_ids():
+    # 28 MAVs: more than the 26 identities of the real code set, so generated 20-bit codes.
+    sc = parse({
+        "name": "render-28", "duration": 0.6, "params": "gazebo-4-uvdar", "sensing": "render",
+        "swarm": {"count": 28, "formation": "grid", "spacing": 4.0, "centre": [0.0, 0.0, 5.0],
+                  "formation_yaw": 22.5},
+        "predator": {"start": [60.0, 22.5, 5.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 1.0}}},
+    })
+    sim = Simulation(sc)
+    assert len(sim.sensing.book.codes) == 30
+    state = sim.state
+    for step in range(37):  # 0.6 s at 60 Hz: longer than one 20-bit code
+        t = step / 60.0
+        sim.sensing.record(t, state)
+    obs = sim.sensing.perceive(state, 0.6)
+    seen = set(obs.nbr_ids[obs.nbr_ids >= 0].tolist())
+    assert {26, 27} & seen  # MAVs whose codes are generated ones are identified
+    # and located as well as the others (median error a few % of range, as bench_uvdar's)
+    def median_error(select):
+        errs = []
+        for i, c in np.argwhere(select):
+            true = state.mavs.p[obs.nbr_ids[i, c]] - state.mavs.p[i]
+            errs.append(np.linalg.norm(obs.nbr_rel[i, c] - true) / np.linalg.norm(true))
+        return np.median(errs)
+
+    high = median_error(obs.nbr_ids >= 26)
+    assert high < 0.1
+    assert high < 2 * median_error((obs.nbr_ids >= 0) & (obs.nbr_ids < 26))

@@ -34,8 +34,23 @@ def test_video_has_a_frame_per_step_and_draws_the_mavs(tmp_path):
 
 def test_sim_run_video_flag_and_bad_speed(tmp_path, capsys):
     out = tmp_path / "o"
-    assert main(["sim", "run", "boids-states-centre", "--out", str(out), "--no-plots", "--quiet", "--video",
-                 "--video-speed", "20"]) == 0
+    assert (
+        main(
+            [
+                "sim",
+                "run",
+                "boids-states-centre",
+                "--out",
+                str(out),
+                "--no-plots",
+                "--quiet",
+                "--video",
+                "--video-speed",
+                "20",
+            ]
+        )
+        == 0
+    )
     assert (out / "run.mp4").stat().st_size > 0
     bad = ["sim", "run", "boids-states-centre", "--out", str(tmp_path / "p"), "--video-speed", "0"]
     assert main(bad) == 2

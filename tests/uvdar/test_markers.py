@@ -71,3 +71,20 @@ def test_bad_layout_names_line(tmp_path):
     p.write_text("# X Y Z Type Pitch Yaw signal_id\n0 0 0 0 0 0\n")
     with pytest.raises(ValueError, match=r"layout.txt:2: expected 7 fields"):
         load_layout(p)
+
+
+def test_generated_codes_keep_their_distance_and_runs():
+    from uvdar.markers import _max_cyclic_run, generate_codes
+
+    codes = generate_codes(102, length=20, min_distance=3, max_run=3, seed=0)
+    assert len(codes) == 102
+    table = np.stack(codes.bits)
+    rotations = np.stack([np.roll(table, k, axis=1) for k in range(20)], axis=1)  # (code, shift, bit)
+    for i, c in enumerate(table):
+        d = (rotations != c).sum(axis=2)  # (code, shift)
+        d[i, 0] = 99  # itself, unshifted
+        assert d.min() >= 3
+        assert _max_cyclic_run(c) <= 3 and c.sum() == 10
+    assert np.array_equal(np.stack(generate_codes(102, seed=0).bits), table)  # seeded
+    with pytest.raises(ValueError, match="allow longer codes"):
+        generate_codes(50, length=8, attempts=2000)

@@ -1,6 +1,6 @@
 """Camera models (pinhole, OpenCV fisheye, OCamCalib), their files, and camera rigs."""
 
-from uvdar.camera.io import default_uv_camera, load
+from uvdar.camera.io import default_rgb_camera, default_uv_camera, load
 from uvdar.camera.models import CameraModel, FisheyeCamera, OCamCamera, PinholeCamera
 from uvdar.camera.rig import CameraRig, MountedCamera, default_rig
 
@@ -11,6 +11,7 @@ __all__ = [
     "MountedCamera",
     "OCamCamera",
     "PinholeCamera",
+    "default_rgb_camera",
     "default_rig",
     "default_uv_camera",
     "load",

@@ -12,6 +12,7 @@ from uvdar import DATA
 from uvdar.camera.models import CameraModel, FisheyeCamera, OCamCamera, PinholeCamera
 
 DEFAULT_UV_CALIBRATION = DATA / "calib_results_bf_uv_fe.txt"
+DEFAULT_RGB_CALIBRATION = DATA / "rgb_camera.yaml"
 
 
 def load(path: str | Path) -> CameraModel:
@@ -39,6 +40,14 @@ def default_uv_camera() -> OCamCamera:
     """The real UVDAR camera: mvBlueFOX MLC200wG, 752x480, Sunnex DSL215 fisheye (OCamCalib)."""
     cam = load(DEFAULT_UV_CALIBRATION)
     assert isinstance(cam, OCamCamera)
+    return cam
+
+
+@lru_cache(maxsize=1)
+def default_rgb_camera() -> PinholeCamera:
+    """The onboard RGB camera of the predator detector: 752x480 pinhole, f = 540 px."""
+    cam = load(DEFAULT_RGB_CALIBRATION)
+    assert isinstance(cam, PinholeCamera)
     return cam
 
 

@@ -1,0 +1,263 @@
+"""The evaluation study: chapter 5 of the thesis side by side, its comparisons with
+statistics, and the questions the thesis could not ask.
+
+Every run goes through the sweep machinery (``sim.sweep``) on a local Dask cluster,
+so the runs land in ``--work`` and an interrupted study resumes.
+
+- Chapter 5 side by side: each scenario of Tables 5.1-5.12, A.1, A.2 over ``--seeds``
+  seeds (default 20): mean and 95 % interval of t_s, t_d, t_e, t_r, minimum distances,
+  collisions and escape rate, beside the thesis' numbers. The UVDAR scenarios run the
+  fitted UVDAR sensor model here (``--sensing model``); the last study compares it with
+  full render in the loop.
+- The thesis' comparisons: escape against Boids alone, with against without
+  communication, states sharing against UVDAR, all see against one sees; each a
+  two-sided Mann-Whitney U test over the seeds.
+- Beyond the thesis: communication loss 0-50 %, predator speed, swarm size 3-100
+  with UVDAR (model) sensing, and the UVDAR sensor model against full render in
+  the loop.
+
+Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from _common import save_figure, write_result
+from scipy import stats
+
+from sim.report import THESIS_RESULTS
+from sim.sweep import Task, run_sweep
+
+TABLES = {  # thesis table -> built-in scenario
+    "5.1": "six-states-all-comm",
+    "5.2": "six-states-all-nocomm",
+    "5.3": "six-states-one-comm",
+    "5.4": "six-states-one-nocomm",
+    "5.5": "four-uvdar-all-comm",
+    "5.6": "four-uvdar-all-nocomm",
+    "5.7": "four-uvdar-one-comm",
+    "5.8": "four-uvdar-one-nocomm",
+    "A.1": "four-uvdar-onestates-comm",
+    "A.2": "four-uvdar-onestates-nocomm",
+    "5.9": "boids-states-centre",
+    "5.10": "boids-states-hit",
+    "5.11": "boids-uvdar-centre",
+    "5.12": "boids-uvdar-hit",
+}
+COMPARISONS = {  # question -> (metric, [(A, B), ...]) compared as tables
+    "escape vs Boids alone (min distance to predator)": (
+        "min_dist_predator",
+        [("5.2", "5.9"), ("5.6", "5.11")],
+    ),
+    "with vs without communication (t_r)": (
+        "t_r",
+        [("5.1", "5.2"), ("5.3", "5.4"), ("5.5", "5.6"), ("5.7", "5.8"), ("A.1", "A.2")],
+    ),
+    "states sharing vs UVDAR (t_r)": (
+        "t_r",
+        [("5.1", "5.5"), ("5.2", "5.6"), ("5.3", "5.7"), ("5.4", "5.8")],
+    ),
+    "all see vs one sees (t_r)": ("t_r", [("5.1", "5.3"), ("5.2", "5.4"), ("5.5", "5.7"), ("5.6", "5.8")]),
+}
+THESIS_NAMES = ("t_s", "t_d", "t_e", "t_r")
+
+
+def ci95(values: pd.Series) -> tuple[float | None, float | None, float | None, int]:
+    """Mean and 95 % t interval of the finite values; their count."""
+    v = pd.to_numeric(values, errors="coerce").dropna().to_numpy(float)
+    if len(v) == 0:
+        return None, None, None, 0
+    m = float(v.mean())
+    if len(v) < 2:
+        return m, None, None, 1
+    half = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
+    return m, m - half, m + half, len(v)
+
+
+def side_by_side(results: pd.DataFrame) -> list[dict]:
+    rows = []
+    for table, scenario in TABLES.items():
+        r = results[results["scenario"] == scenario]
+        row = {"table": table, "scenario": scenario, "runs": len(r)}
+        for k, name in enumerate(THESIS_NAMES):
+            mean, lo, hi, n = ci95(r[name])
+            row[name] = {
+                "thesis": THESIS_RESULTS[table][k],
+                "mean": mean,
+                "ci95": [lo, hi],
+                "runs_defined": n,
+            }
+        for name in ("min_dist_predator", "min_dist_agents"):
+            mean, lo, hi, _ = ci95(r[name])
+            row[name] = {"mean": mean, "ci95": [lo, hi], "min": float(r[name].min())}
+        row["collisions"] = {k: int(r[f"collisions.{k}"].sum()) for k in ("mav_mav", "mav_predator")}
+        row["runs_with_collision"] = int(((r["collisions.mav_mav"] + r["collisions.mav_predator"]) > 0).sum())
+        row["escape_rate"] = float(r["escaped"].mean())
+        rows.append(row)
+    return rows
+
+
+def comparisons(results: pd.DataFrame) -> list[dict]:
+    out = []
+    for question, (metric, pairs) in COMPARISONS.items():
+        for a, b in pairs:
+            va = pd.to_numeric(results[results["scenario"] == TABLES[a]][metric], errors="coerce").dropna()
+            vb = pd.to_numeric(results[results["scenario"] == TABLES[b]][metric], errors="coerce").dropna()
+            row = {
+                "question": question,
+                "metric": metric,
+                "a": f"{a} {TABLES[a]}",
+                "b": f"{b} {TABLES[b]}",
+                "mean_a": float(va.mean()) if len(va) else None,
+                "mean_b": float(vb.mean()) if len(vb) else None,
+                "n_a": len(va),
+                "n_b": len(vb),
+            }
+            if metric in THESIS_NAMES:
+                k = THESIS_NAMES.index(metric)
+                row["thesis_a"], row["thesis_b"] = THESIS_RESULTS[a][k], THESIS_RESULTS[b][k]
+            if (
+                len(va) >= 2
+                and len(vb) >= 2
+                and not (va.nunique() == 1 and vb.nunique() == 1 and va.iloc[0] == vb.iloc[0])
+            ):
+                row["p_mann_whitney"] = float(stats.mannwhitneyu(va, vb, alternative="two-sided").pvalue)
+            else:
+                row["p_mann_whitney"] = None
+            out.append(row)
+    return out
+
+
+def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> list[dict]:
+    rows = []
+    for value, g in results.groupby(f"grid.{key}"):
+        row = {
+            key: value,
+            "runs": len(g),
+            "escape_rate": float(g["escaped"].mean()),
+            "runs_with_collision": int(((g["collisions.mav_mav"] + g["collisions.mav_predator"]) > 0).sum()),
+        }
+        for m in metrics:
+            mean, lo, hi, n = ci95(g[m])
+            row[m] = {"mean": mean, "ci95": [lo, hi], "runs_defined": n}
+        rows.append(row)
+    return rows
+
+
+def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None) -> list[Task]:
+    """Runs of ``scenario`` over ``seeds`` (and ``key`` over ``values``). UVDAR scenarios run
+    the fitted UVDAR sensor model unless the grid sets the sensing: their default, render
+    sensing, costs about a minute a run (its agreement with the model is its own study)."""
+    base = (("sensing", "model"),) if "uvdar" in scenario and key != "sensing" else ()
+    if key is None:
+        return [Task(scenario, s, base) for s in seeds]
+    return [Task(scenario, s, base + ((key, v),)) for v in values for s in seeds]
+
+
+def plot(study: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    ax = axes[0, 0]
+    rows = [r for r in study["chapter5"] if r["t_r"]["thesis"] is not None]
+    x = np.arange(len(rows))
+    ax.bar(x - 0.2, [r["t_r"]["thesis"] for r in rows], 0.4, label="thesis", color="0.6")
+    means = [r["t_r"]["mean"] if r["t_r"]["mean"] is not None else np.nan for r in rows]
+    err = [
+        [m - (r["t_r"]["ci95"][0] or m) for m, r in zip(means, rows)],
+        [(r["t_r"]["ci95"][1] or m) - m for m, r in zip(means, rows)],
+    ]
+    ax.bar(x + 0.2, means, 0.4, yerr=err, capsize=2, label="this project (95 % CI)", color="tab:blue")
+    ax.set_xticks(x, [r["table"] for r in rows], rotation=45)
+    ax.set_ylabel("t_r [s]")
+    ax.set_title("Reaction time t_r per thesis table")
+    ax.legend(fontsize=8)
+    for ax, (name, key, metric, label) in zip(
+        [axes[0, 1], axes[1, 0], axes[1, 1]],
+        [
+            ("comm_loss", "comm.loss", "t_r", "message loss rate"),
+            (
+                "predator_speed",
+                "predator.behaviour.centre.speed",
+                "min_dist_predator",
+                "predator speed [m/s]",
+            ),
+            ("swarm_size", "swarm.count", "min_dist_agents", "MAVs (UVDAR model sensing)"),
+        ],
+    ):
+        rows = study["beyond"][name]
+        xs = [r[key] for r in rows]
+        ms = [r[metric]["mean"] if r[metric]["mean"] is not None else np.nan for r in rows]
+        lo = [r[metric]["ci95"][0] if r[metric]["ci95"][0] is not None else m for r, m in zip(rows, ms)]
+        hi = [r[metric]["ci95"][1] if r[metric]["ci95"][1] is not None else m for r, m in zip(rows, ms)]
+        ax.plot(xs, ms, "o-")
+        ax.fill_between(xs, lo, hi, alpha=0.25)
+        ax.set_xlabel(label)
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+        ax2 = ax.twinx()
+        ax2.plot(xs, [r["escape_rate"] for r in rows], "s--", color="tab:green", alpha=0.7)
+        ax2.set_ylabel("escape rate", color="tab:green")
+        ax2.set_ylim(-0.05, 1.05)
+    save_figure(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="5 seeds and shorter grids")
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--work", type=Path, default=Path("runs/study"), help="sweep folders (resumable)")
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_study.json"))
+    args = ap.parse_args(argv)
+    n = 5 if args.quick else args.seeds
+    seeds = list(range(n))
+    start = time.perf_counter()
+    ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
+    res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
+    study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
+    few = seeds[: max(3, n // 2)]
+    grids = {
+        "comm_loss": ("six-states-one-comm", "comm.loss", [0.0, 0.1, 0.25, 0.5], ("t_r", "t_d")),
+        "predator_speed": (
+            "six-states-all-nocomm",
+            "predator.behaviour.centre.speed",
+            [2.0, 3.0, 4.5, 6.0],
+            ("min_dist_predator", "t_r"),
+        ),
+        "swarm_size": (
+            "four-uvdar-all-nocomm",
+            "swarm.count",
+            [3, 6, 12, 25] if args.quick else [3, 6, 12, 25, 50, 100],
+            ("min_dist_agents", "min_dist_predator", "real_time_factor"),
+        ),
+        "sensing_model_vs_render": (
+            "four-uvdar-one-nocomm",
+            "sensing",
+            ["model", "render"],
+            ("t_d", "t_r", "min_dist_predator", "min_dist_agents"),
+        ),
+    }
+    study["beyond"] = {}
+    for name, (scenario, key, values, metrics) in grids.items():
+        run_seeds = few if name in ("swarm_size", "sensing_model_vs_render") else seeds
+        r = run_sweep(tasks(scenario, run_seeds, key, values), args.work / name, workers=args.workers)
+        study["beyond"][name] = grid_summary(r, key, metrics)
+        study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}
+    study["wall_s"] = time.perf_counter() - start
+    study["quick"] = args.quick
+    write_result(args.out, study)
+    plot(study, args.out.with_suffix(".png"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

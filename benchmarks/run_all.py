@@ -1,0 +1,339 @@
+"""Run every benchmark and write one report.
+
+Each benchmark script runs in its own process and writes ``DIR/<name>.json`` (its
+figures, the machine, the versions and the seeds) and, where it plots, a PNG beside
+it; then ``DIR/BENCHMARKS.md`` gathers them in tables next to the thesis' numbers.
+``--quick`` (fewer frames, flights and seeds) finishes within 10 minutes on 2 cores
+and writes the same files. ``--docs`` also copies the report over the repository's
+``BENCHMARKS.md`` and its plots into ``docs/benchmarks/``.
+
+Run: ``python benchmarks/run_all.py [--quick] --out DIR [--docs] [--only NAME ...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+# name -> takes --quick
+BENCHES = {
+    "bench_render": True,
+    "bench_uvdar": True,
+    "bench_tracking": True,
+    "bench_obstacles": False,
+    "bench_detector": True,
+    "bench_sim": True,
+    "bench_study": True,
+}
+
+
+def run(name: str, out: Path, quick: bool) -> dict:
+    cmd = [sys.executable, str(HERE / f"{name}.py"), "--out", str(out / f"{name}.json")]
+    if quick and BENCHES[name]:
+        cmd.append("--quick")
+    if name == "bench_study":
+        cmd += ["--work", str(out / "study-runs")]
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    (out / f"{name}.log").write_text(proc.stdout[-20000:] + proc.stderr[-20000:])
+    return {
+        "name": name,
+        "command": " ".join(Path(c).name if c == sys.executable else c for c in cmd[1:]),
+        "returncode": proc.returncode,
+        "wall_s": wall,
+    }
+
+
+def _f(v, digits: int = 2, pct: bool = False) -> str:
+    if v is None or (isinstance(v, float) and v != v):
+        return "–"
+    return f"{100 * v:.1f} %" if pct else f"{v:.{digits}f}"
+
+
+def _ci(d: dict, digits: int = 2) -> str:
+    if d.get("mean") is None:
+        return "–"
+    lo, hi = d.get("ci95", [None, None])
+    if lo is None:
+        return _f(d["mean"], digits)
+    return f"{d['mean']:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def _load(out: Path, name: str) -> dict | None:
+    p = out / f"{name}.json"
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> str:
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Regenerate: `python benchmarks/run_all.py {'--quick ' if quick else ''}--out DIR` "
+        f"({'quick: fewer runs' if quick else 'full runs'}); each section names its own script.",
+        "",
+    ]
+    m = None
+    for r in runs:
+        d = _load(out, r["name"])
+        if d and "machine" in d:
+            m = d["machine"]
+            break
+    if m:
+        lines += [
+            f"Machine: {m.get('processor')}, {m.get('cpus')} CPUs, {m.get('system')}; "
+            f"Python {m.get('python')}, "
+            f"numpy {m.get('numpy')}, OpenCV {m.get('opencv-python-headless')}, torch {m.get('torch')}, "
+            f"onnxruntime {m.get('onnxruntime')}.",
+            "",
+        ]
+    lines += ["| benchmark | command | exit | wall [s] |", "|---|---|---|---|"]
+    lines += [
+        f"| {r['name']} | `python benchmarks/{r['command']}` | {r['returncode']} | {r['wall_s']:.0f} |"
+        for r in runs
+    ]
+    lines.append("")
+
+    study = _load(out, "bench_study")
+    if study:
+        n = len(study["seeds"])
+        lines += [
+            "## Chapter 5 side by side",
+            "",
+            f"Every scenario of Tables 5.1-5.12 and A.1-A.2 over {n} seeds: thesis value, then this "
+            "project's mean [95 % interval]. t_e is undefined where nobody escapes (Boids alone); "
+            "'runs' counts the seeds where the time is defined. Script: `bench_study.py`.",
+            "",
+            "| table | scenario | t_s thesis | t_s | t_d thesis | t_d | t_e thesis | t_e | t_r thesis | t_r "
+            "| min d pred [m] | min d MAVs [m] | collisions MAV-MAV / MAV-pred | escape rate |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in study["chapter5"]:
+            cells = []
+            for k in ("t_s", "t_d", "t_e", "t_r"):
+                cells += [_f(r[k]["thesis"], 3), f"{_ci(r[k])} ({r[k]['runs_defined']})"]
+            lines.append(
+                f"| {r['table']} | {r['scenario']} | "
+                + " | ".join(cells)
+                + f" | {_ci(r['min_dist_predator'])} | {_ci(r['min_dist_agents'])} | "
+                f"{r['collisions']['mav_mav']} / {r['collisions']['mav_predator']} | "
+                f"{_f(r['escape_rate'], pct=True)} |"
+            )
+        lines += [
+            "",
+            "### The thesis' comparisons",
+            "",
+            "Two-sided Mann-Whitney U over the seeds (p < 0.05: the difference is unlikely to be chance).",
+            "",
+            "| question | A | B | A mean | B mean | thesis A | thesis B | p |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for c in study["comparisons"]:
+            lines.append(
+                f"| {c['question']} | {c['a']} | {c['b']} | {_f(c['mean_a'])} | {_f(c['mean_b'])} | "
+                f"{_f(c.get('thesis_a'), 3)} | {_f(c.get('thesis_b'), 3)} | {_f(c['p_mann_whitney'], 3)} |"
+            )
+        lines += ["", "### Beyond the thesis", ""]
+        for name, title in (
+            ("comm_loss", "Communication loss"),
+            ("predator_speed", "Predator speed"),
+            ("swarm_size", "Swarm size with UVDAR (model) sensing"),
+            ("sensing_model_vs_render", "UVDAR sensor model against full render in the loop"),
+        ):
+            rows = study["beyond"][name]
+            meta = study["beyond"][name + "_scenario"]
+            key = next(
+                k
+                for k in rows[0]
+                if k not in ("runs", "escape_rate", "runs_with_collision")
+                and not isinstance(rows[0][k], dict)
+            )
+            metrics = [k for k in rows[0] if isinstance(rows[0][k], dict)]
+            lines += [
+                f"**{title}** (`{meta['scenario']}`, {len(meta['seeds'])} seeds):",
+                "",
+                f"| {key} | " + " | ".join(metrics) + " | escape rate | runs with a collision |",
+                "|---" * (len(metrics) + 3) + "|",
+            ]
+            for r in rows:
+                lines.append(
+                    f"| {r[key]} | "
+                    + " | ".join(_ci(r[k]) for k in metrics)
+                    + f" | {_f(r['escape_rate'], pct=True)} | {r['runs_with_collision']} / {r['runs']} |"
+                )
+            lines.append("")
+        lines += [f"![study]({plots_prefix}bench_study.png)", ""]
+
+    tr = _load(out, "bench_tracking")
+    if tr:
+        fd, kf = tr["finite_difference"], tr["kalman"]
+        lines += [
+            "## Kalman-smoothed velocities against finite differences",
+            "",
+            f"`bench_tracking.py`: {tr['n_tracks']} flights of {tr['duration_s']:.0f} s "
+            f"at {tr['rate_hz']:.0f} Hz, "
+            f"{tr['mean_position_error_m']} m mean position error (the thesis' UVDAR figure).",
+            "",
+            "| | velocity RMSE [m/s] | false Passive triggers (4.8) | real escapes seen within 2 s |",
+            "|---|---|---|---|",
+            f"| finite differences (3.5), thesis | {fd['velocity_rmse_m_s']:.2f} | "
+            f"{_f(fd['false_trigger_rate'], pct=True)} | "
+            f"{_f(fd['escape_reaction']['seen_within_2s'], pct=True)} |",
+            f"| Kalman (filterpy) | {kf['velocity_rmse_m_s']:.2f} | "
+            f"{_f(kf['false_trigger_rate'], pct=True)} | "
+            f"{_f(kf['escape_reaction']['seen_within_2s'], pct=True)} |",
+            "",
+        ]
+
+    uv = _load(out, "bench_uvdar")
+    if uv:
+        lines += [
+            "## UVDAR perception",
+            "",
+            f"`bench_uvdar.py`: rendered flights decoded by the pipeline; the thesis reports "
+            f"{uv.get('thesis_mean_error_m', 1.35)} m mean error in Gazebo and the real system ~15 m range.",
+            "",
+            "| renderer | detector | frames | identified <= 15 m | median rel. error 3-12 m | mean error [m] "
+            "| active-code switch [frames] | frames/s (1 core) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in uv["results"]:
+            lines.append(
+                f"| {r['renderer']} | {r['detector']} | {r['frames']} | "
+                f"{_f(r['identification_rate_up_to_15m'], pct=True)} | "
+                f"{_f(r['median_relative_error_3_12m'], pct=True)} | {_f(r['mean_error_m'])} | "
+                f"{r['active_switch_frames']} | {r['fps_one_core']:.0f} |"
+            )
+        lines += ["", f"![uvdar]({plots_prefix}bench_uvdar.png)", ""]
+
+    det = _load(out, "bench_detector")
+    if det:
+        lines += [
+            "## Predator detector",
+            "",
+            f"`bench_detector.py`: {det['parameters']:,} parameters, trained from scratch on this machine's "
+            f"CPUs in {det['training'].get('train_seconds', 0) / 60:.0f} min. 'test': new seeds of the "
+            "training families; 'heldout': a drone family (octo) and a background family (mountains) "
+            "never seen in training. COCO AP by pycocotools; small = area < 32^2 px.",
+            "",
+            "| split | frames | AP | AP50 | AP75 | AP small | recall IoU 0.5 | median range error <= 20 m, "
+            "bounding radius (thesis) | same, apparent radius |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for split in ("test", "heldout"):
+            s = det[split]
+            c = s["coco"]
+            lines.append(
+                f"| {split} | {s['frames']} | {c['AP']:.3f} | {c['AP50']:.3f} | {c['AP75']:.3f} | "
+                f"{c['AP_small']:.3f} | {_f(s['recall_iou50'], pct=True)} | "
+                f"{_f(s['median_rel_range_error_upto_20m'], pct=True)} | "
+                f"{_f(s['median_rel_range_error_upto_20m_apparent_radius'], pct=True)} |"
+            )
+        lines += [
+            "",
+            "Range error of the bounding-sphere localisation (3.6)-(3.8) by distance (test split; "
+            "'true box': the formula on the exact box, the error of the method itself):",
+            "",
+            "| distance [m] | drones | recall | median rel. error | 90th pct | apparent radius | true box |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in det["test"]["by_distance"]:
+            lines.append(
+                f"| {r['distance_bin']} | {r['drones']} | {_f(r['recall'], pct=True)} | "
+                f"{_f(r['median_rel_error'], pct=True)} | {_f(r['p90_rel_error'], pct=True)} | "
+                f"{_f(r['median_rel_error_apparent'], pct=True)} | "
+                f"{_f(r['median_rel_error_true_box'], pct=True)} |"
+            )
+        fps = det["frames_per_s_752x480"]
+        lines += [
+            "",
+            f"Inference, 752x480, {det['threads']} threads: PyTorch {fps['pytorch']:.0f} frames/s, "
+            f"onnxruntime {fps['onnxruntime']:.0f} frames/s "
+            f"(outputs agree to {det['onnx_max_abs_diff']:.1e}).",
+            "",
+            f"![detector]({plots_prefix}bench_detector.png)",
+            "",
+        ]
+
+    rd, sm = _load(out, "bench_render"), _load(out, "bench_sim")
+    lines += ["## Speed", ""]
+    if rd:
+        lines += [
+            f"Rendering (`bench_render.py`, one core, 752x480): analytic {rd['analytic_all_lit']['fps']:.0f} "
+            f"frames/s with every LED lit, {rd['analytic_manchester']['fps']:.0f} with Manchester codes; "
+            f"pyrender {rd['pyrender']['fps']:.1f} frames/s.",
+            "",
+        ]
+    if uv:
+        lines += ["Decoding: see the UVDAR table (frames/s on one core).", ""]
+    if det:
+        lines += [
+            f"Detection: {det['frames_per_s_752x480']['pytorch']:.0f} frames/s (PyTorch), "
+            f"{det['frames_per_s_752x480']['onnxruntime']:.0f} (onnxruntime).",
+            "",
+        ]
+    if sm:
+        lines += [
+            "Simulation (`bench_sim.py`): real time factor against swarm size (states sharing):",
+            "",
+            "| MAVs | real time factor |",
+            "|---|---|",
+        ]
+        lines += [f"| {r['mavs']} | {r['real_time_factor']:.1f} |" for r in sm["scaling"]]
+        lines += [
+            "",
+            f"matlab-50: {sm['matlab_50']['real_time_factor']:.0f}x; four-uvdar-one-nocomm: "
+            f"{sm['four_uvdar_one_nocomm_model']['real_time_factor']:.0f}x with the sensor model, "
+            f"{sm['four_uvdar_one_nocomm_render']['real_time_factor']:.2f}x with render sensing.",
+            "",
+            "| render sensing, MAVs | real time factor | render [s] | decode [s] | control and rest [s] |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['mavs']} | {r['real_time_factor']:.2f} | {r['render_s']:.1f} | {r['decode_s']:.1f} | "
+            f"{r['control_and_rest_s']:.1f} |"
+            for r in sm["render_scaling"]
+        ]
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer runs; within 10 minutes on 2 cores")
+    ap.add_argument("--out", type=Path, required=True, help="folder for the JSON results and the report")
+    ap.add_argument(
+        "--only", nargs="*", choices=sorted(BENCHES), help="run only these (the report uses all found)"
+    )
+    ap.add_argument("--docs", action="store_true", help="also write BENCHMARKS.md and docs/benchmarks/")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs_file = args.out / "runs.json"
+    previous = {r["name"]: r for r in json.loads(runs_file.read_text())} if runs_file.is_file() else {}
+    for name in args.only or list(BENCHES):
+        r = run(name, args.out, args.quick)
+        previous[name] = r
+        print(f"{name}: exit {r['returncode']} in {r['wall_s']:.0f} s", flush=True)
+    runs = [previous[n] for n in BENCHES if n in previous]
+    runs_file.write_text(json.dumps(runs, indent=2) + "\n")
+    (args.out / "BENCHMARKS.md").write_text(report(args.out, runs, args.quick))
+    print(f"wrote {args.out / 'BENCHMARKS.md'}")
+    if args.docs:
+        docs = REPO / "docs" / "benchmarks"
+        docs.mkdir(parents=True, exist_ok=True)
+        for png in args.out.glob("*.png"):
+            shutil.copy(png, docs / png.name)
+        (REPO / "BENCHMARKS.md").write_text(report(args.out, runs, args.quick, "docs/benchmarks/"))
+        print(f"wrote {REPO / 'BENCHMARKS.md'} and {docs}")
+    return 0 if all(r["returncode"] == 0 for r in runs) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

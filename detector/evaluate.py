@@ -1,0 +1,203 @@
+"""Evaluating the detector on a rendered split: COCO AP (pycocotools) and range error.
+
+Range error: each drone whose box is inside the frame (not truncated) is matched to
+the best-scoring detection with IoU >= 0.5; its distance by (3.6)-(3.8) from the
+detected box is compared with the true distance, twice: with the drone's bounding-
+sphere radius (the thesis), and with its apparent radius (half its mean silhouette
+width, ``synth_data.drones.apparent_radius``: a drone does not fill its bounding
+sphere, so the thesis' radius makes its box look too small and the range too long).
+The formula on the true box separates the method's own error from the detector's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from detector.geometry import sphere_position
+from detector.infer import Detector
+from uvdar.camera import CameraModel, default_rgb_camera
+
+DISTANCE_BINS = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0)
+COCO_STATS = ("AP", "AP50", "AP75", "AP_small", "AP_medium", "AP_large")
+
+
+def load_split(root: str | Path) -> tuple[pd.DataFrame, dict]:
+    root = Path(root)
+    for name in ("labels.csv", "coco.json"):
+        if not (root / name).is_file():
+            raise ValueError(f"{root}: not a detector dataset (no {name})")
+    return pd.read_csv(root / "labels.csv"), json.loads((root / "coco.json").read_text())
+
+
+def predict(
+    detector: Detector,
+    root: str | Path,
+    frames: list[int],
+    images: list[str],
+    batch: int = 8,
+    progress: bool = True,
+) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Boxes and scores per frame of a dataset folder."""
+    root = Path(root)
+    out = {}
+    for i in tqdm(range(0, len(frames), batch), desc="detect", unit="batch", disable=not progress):
+        imgs = []
+        for name in images[i : i + batch]:
+            img = cv2.imread(str(root / name), cv2.IMREAD_COLOR)
+            if img is None:
+                raise ValueError(f"{root / name}: unreadable image")
+            imgs.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+        for f, d in zip(frames[i : i + batch], detector.detect(np.stack(imgs))):
+            out[f] = (d.boxes, d.scores)
+    return out
+
+
+def coco_ap(gt: dict, preds: dict[int, tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:
+    """COCO bbox AP of ``preds`` against the ground truth dict, through pycocotools."""
+    from pycocotools.coco import COCO
+    from pycocotools.cocoeval import COCOeval
+
+    results = [
+        {
+            "image_id": int(f),
+            "category_id": 1,
+            "score": float(s),
+            "bbox": [float(b[0]), float(b[1]), float(b[2] - b[0]), float(b[3] - b[1])],
+        }
+        for f, (boxes, scores) in preds.items()
+        for b, s in zip(boxes, scores)
+    ]
+    with contextlib.redirect_stdout(io.StringIO()):
+        coco = COCO()
+        coco.dataset = gt
+        coco.createIndex()
+        dets = coco.loadRes(results) if results else COCO()
+        ev = COCOeval(coco, dets, "bbox")
+        ev.evaluate()
+        ev.accumulate()
+        ev.summarize()
+    return {k: float(v) for k, v in zip(COCO_STATS, ev.stats[:6])}
+
+
+def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    x1 = np.maximum(box[0], boxes[:, 0])
+    y1 = np.maximum(box[1], boxes[:, 1])
+    x2 = np.minimum(box[2], boxes[:, 2])
+    y2 = np.minimum(box[3], boxes[:, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    return inter / (area + (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]) - inter)
+
+
+def range_table(
+    labels: pd.DataFrame,
+    preds: dict[int, tuple[np.ndarray, np.ndarray]],
+    camera: CameraModel,
+    score_threshold: float = 0.3,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per drone: matched or not, range from the detected and from the true box; and the
+    table by distance bin (count, recall, median and 90th percentile relative error)."""
+    gt = labels.dropna(subset=["x1"])
+    gt = gt[~gt["truncated"].astype(bool)]
+    rows = []
+    for r in gt.itertuples():
+        true_box = np.array([r.x1, r.y1, r.x2, r.y2])
+        boxes, scores = preds.get(int(r.frame), (np.zeros((0, 4)), np.zeros(0)))
+        keep = scores >= score_threshold
+        boxes, scores = boxes[keep], scores[keep]
+        apparent = getattr(r, "apparent_radius", np.nan)
+        row = {
+            "frame": int(r.frame),
+            "distance": r.distance,
+            "radius": r.radius,
+            "family": r.family,
+            "width_px": r.x2 - r.x1,
+        }
+        row["range_true_box"] = float(np.linalg.norm(sphere_position(true_box, r.radius, camera)[0]))
+        ious = _iou(true_box, boxes) if len(boxes) else np.zeros(0)
+        row["range"] = row["range_apparent"] = np.nan
+        row["matched"] = bool(len(ious) and ious.max() >= 0.5)
+        if row["matched"]:
+            best = boxes[np.argmax(np.where(ious >= 0.5, scores, -1))]
+            row["range"] = float(np.linalg.norm(sphere_position(best, r.radius, camera)[0]))
+            row["range_apparent"] = float(np.linalg.norm(sphere_position(best, apparent, camera)[0]))
+        rows.append(row)
+    per = pd.DataFrame(rows)
+    for col, src in (
+        ("rel_error", "range"),
+        ("rel_error_apparent", "range_apparent"),
+        ("rel_error_true_box", "range_true_box"),
+    ):
+        per[col] = (per[src] - per["distance"]).abs() / per["distance"]
+    bins = pd.cut(per["distance"], DISTANCE_BINS, include_lowest=True)
+    table = (
+        per.groupby(bins, observed=False)
+        .agg(
+            drones=("distance", "size"),
+            recall=("matched", "mean"),
+            median_rel_error=("rel_error", "median"),
+            p90_rel_error=("rel_error", lambda s: s.quantile(0.9)),
+            median_rel_error_apparent=("rel_error_apparent", "median"),
+            median_rel_error_true_box=("rel_error_true_box", "median"),
+        )
+        .reset_index()
+    )
+    table["distance_bin"] = table["distance"].astype(str)
+    return per, table.drop(columns="distance")
+
+
+def evaluate(
+    detector: Detector,
+    root: str | Path,
+    camera: CameraModel | None = None,
+    batch: int = 8,
+    limit: int | None = None,
+    progress: bool = True,
+) -> dict:
+    """COCO AP and the range table of ``detector`` on the dataset folder ``root``."""
+    labels, gt = load_split(root)
+    camera = camera or default_rgb_camera()
+    frames = labels.drop_duplicates("frame").sort_values("frame")
+    if limit is not None:
+        frames = frames.iloc[:limit]
+        keep = set(frames["frame"])
+        labels = labels[labels["frame"].isin(keep)]
+        gt = {
+            **gt,
+            "images": [i for i in gt["images"] if i["id"] in keep],
+            "annotations": [a for a in gt["annotations"] if a["image_id"] in keep],
+        }
+    # AP is computed over every score the network gives (threshold 0.01), as COCO intends.
+    threshold = detector.threshold
+    detector.threshold = min(threshold, 0.01)
+    try:
+        preds = predict(detector, root, list(frames["frame"]), list(frames["image"]), batch, progress)
+    finally:
+        detector.threshold = threshold
+    ap = coco_ap(gt, preds)
+    per, table = range_table(labels, preds, camera, threshold)
+    upto20 = per[per["distance"] <= 20.0]
+    return {
+        "frames": len(frames),
+        "drones": int(labels["x1"].notna().sum()),
+        "coco": ap,
+        "median_rel_range_error_upto_20m": float(upto20["rel_error"].median()),
+        "median_rel_range_error_upto_20m_apparent_radius": float(upto20["rel_error_apparent"].median()),
+        "median_rel_range_error_all": float(per["rel_error"].median()),
+        "recall_iou50": float(per["matched"].mean()),
+        "by_distance": table.to_dict(orient="records"),
+        "by_family": per.groupby("family")
+        .agg(
+            drones=("distance", "size"), recall=("matched", "mean"), median_rel_error=("rel_error", "median")
+        )
+        .reset_index()
+        .to_dict(orient="records"),
+    }

@@ -1,0 +1,141 @@
+"""Running the detector on frames: boxes, scores and bounding-sphere positions.
+
+``Detector`` runs the network with PyTorch or, from an exported ``.onnx`` file, with
+onnxruntime (same outputs); either way the decoding and the localisation
+(``detector.geometry``) are the same code.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from detector.geometry import sphere_covariance, sphere_position
+from detector.model import CenterNet, decode
+from detector.weights import load_weights
+from uvdar.camera import CameraModel
+
+PREDATOR_RADIUS = 0.5  # m: the built-in predator's bounding sphere (sim: predator.limits.radius)
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Detections of one frame, highest score first."""
+
+    boxes: NDArray[np.float64]  # (n,4) x1 y1 x2 y2, COCO continuous pixel coordinates
+    scores: NDArray[np.float64]  # (n,)
+    positions: NDArray[np.float64]  # (n,3) bounding-sphere centres, camera frame (m); NaN without camera
+    covariances: NDArray[np.float64]  # (n,3,3)
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+
+def export_onnx(model: CenterNet, path: str | Path, opset: int = 17) -> Path:
+    """Export ``model`` to ONNX (input ``image`` ``(B,3,H,W)`` in [0,1], output ``out``)."""
+    path = Path(path)
+    x = torch.rand(1, 3, 480, 752)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(
+            model.eval(),
+            (x,),
+            str(path),
+            dynamo=False,
+            opset_version=opset,
+            input_names=["image"],
+            output_names=["out"],
+            dynamic_axes={
+                "image": {0: "batch", 2: "height", 3: "width"},
+                "out": {0: "batch", 2: "rows", 3: "cols"},
+            },
+        )
+    return path
+
+
+class Detector:
+    """The predator detector: ``weights`` (a ``.pt`` file, default the bundled one, or an
+    exported ``.onnx``), a camera model for the localisation, the bounding-sphere radius."""
+
+    def __init__(
+        self,
+        weights: str | Path | None = None,
+        camera: CameraModel | None = None,
+        radius: float = PREDATOR_RADIUS,
+        threshold: float = 0.3,
+        max_detections: int = 10,
+        sigma_px: float = 1.0,
+        threads: int | None = None,
+    ) -> None:
+        if radius <= 0:
+            raise ValueError(f"radius must be positive, got {radius}")
+        self.camera, self.radius, self.threshold = camera, radius, threshold
+        self.max_detections, self.sigma_px = max_detections, sigma_px
+        if threads is not None:
+            torch.set_num_threads(threads)
+        self.backend = "torch"
+        self._session = None
+        if weights is not None and Path(weights).suffix == ".onnx":
+            self._session = self._onnx_session(Path(weights), threads)
+            self.backend = "onnxruntime"
+            self.meta: dict = {}
+        else:
+            self.model, self.meta = load_weights(weights)
+            self.model = self.model.to(memory_format=torch.channels_last)
+
+    @staticmethod
+    def _onnx_session(path: Path, threads: int | None):
+        import onnxruntime as ort
+
+        if not path.is_file():
+            raise ValueError(f"{path}: no such ONNX file")
+        opts = ort.SessionOptions()
+        if threads is not None:
+            opts.intra_op_num_threads = threads
+        try:
+            return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types for bad files
+            raise ValueError(
+                f"{path}: not a readable ONNX model ({str(exc).splitlines()[0][:120]})"
+            ) from None
+
+    def raw(self, images: NDArray[np.uint8]) -> torch.Tensor:
+        """Network output ``(B,5,H/4,W/4)`` for ``(B,H,W,3)`` (or one ``(H,W,3)``) RGB frames."""
+        imgs = np.asarray(images)
+        if imgs.ndim == 3:
+            imgs = imgs[None]
+        if imgs.ndim != 4 or imgs.shape[-1] != 3:
+            raise ValueError(f"frames must be (H,W,3) RGB, got shape {imgs.shape}")
+        x = torch.from_numpy(np.ascontiguousarray(imgs)).permute(0, 3, 1, 2).float().div_(255)
+        if self._session is not None:
+            return torch.from_numpy(self._session.run(None, {"image": x.contiguous().numpy()})[0])
+        with torch.inference_mode():
+            return self.model(x.contiguous(memory_format=torch.channels_last))
+
+    def detect(self, images: NDArray[np.uint8]) -> list[Detections]:
+        """Detections of each frame (see ``Detections``)."""
+        imgs = np.asarray(images)
+        single = imgs.ndim == 3
+        if self.camera is not None:
+            h, w = imgs.shape[-3:-1]
+            if (w, h) != (self.camera.width, self.camera.height):
+                raise ValueError(
+                    f"frames are {w}x{h} but the camera model is {self.camera.width}x{self.camera.height}"
+                )
+        out = []
+        for d in decode(self.raw(imgs), k=self.max_detections, threshold=self.threshold):
+            d = d.numpy().astype(np.float64)
+            boxes, scores = d[:, :4], d[:, 4]
+            if self.camera is not None and len(d):
+                pos = sphere_position(boxes, self.radius, self.camera)
+                cov = sphere_covariance(boxes, self.radius, self.camera, self.sigma_px)
+            else:
+                pos = np.full((len(d), 3), np.nan)
+                cov = np.full((len(d), 3, 3), np.nan)
+            out.append(Detections(boxes, scores, pos, cov))
+        return out[:1] if single else out
