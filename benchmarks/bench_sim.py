@@ -77,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
         sizes = [(10, 10.0), (100, 5.0), (1000, 1.0)]
     rows = [timed(swarm_scenario(n, d)) for n, d in sizes]
     matlab = timed(load_sim_scenario("matlab-50"))
-    uvdar4 = timed(load_sim_scenario("four-uvdar-one-nocomm"))
+    model4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
+    model4["sensing"] = "model"  # the scenario's default is render sensing (timed below)
+    uvdar4 = timed(parse(model4))
     render = [render_run(n, d) for n, d in ([(4, 10.0), (10, 3.0), (30, 1.0), (100, 0.5)] if not args.quick
                                             else [(4, 3.0), (10, 1.0), (30, 0.3)])]
     render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()

@@ -302,6 +302,9 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             for r in sm["render_scaling"]
         ]
         lines.append("")
+    discussion = HERE / "discussion.md"  # the honest discussion, written against the last full run
+    if discussion.is_file():
+        lines += ["", discussion.read_text().strip()]
     return "\n".join(lines) + "\n"
 
 

@@ -11,6 +11,7 @@ positions reported by Active messages ``(N,R)``. Frames and units as in
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from types import SimpleNamespace
 
 import numpy as np
@@ -72,6 +73,18 @@ class SwarmObservation:
     @property
     def nbr_mask(self) -> Mask:
         return self.nbr_ids >= 0
+
+    @cached_property
+    def nbr_geometry(self) -> tuple[Vec, Vec]:
+        """Distances ``(N,K)`` and unit vectors ``(N,K,3)`` to the neighbours, computed once
+        for the mode transitions and the forces."""
+        return forces.unit_vectors(self.nbr_rel)
+
+    @cached_property
+    def nbr_velocity_geometry(self) -> tuple[Vec, Vec]:
+        """Speeds ``(N,K)`` and unit velocity vectors ``(N,K,3)`` of the neighbours, computed
+        once for the velocity variance (4.8) and the Following force (4.5)."""
+        return forces.unit_vectors(self.nbr_vel)
 
 
 @dataclass
@@ -186,7 +199,7 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
         found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
         prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
     now = obs.nbr_vel
-    speed_now, speed_prev = forces.norm(now), forces.norm(prev_v)
+    speed_now, speed_prev = obs.nbr_velocity_geometry[0], forces.norm(prev_v)
     num = forces.norm(now - prev_v)
     den = speed_now + speed_prev
     delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
@@ -204,6 +217,7 @@ class SwarmController:
         self.params = params
         self.communication = communication
         self.memory = SwarmMemory.initial(n)
+        self._mode_cache: tuple[NDArray[np.int8], tuple[object, object]] | None = None
 
     def _transition(self, obs: SwarmObservation, t: float) -> Padded:
         """Sections 4.4 and 4.5 for every agent; returns the predators to escape from (world)."""
@@ -270,7 +284,7 @@ class SwarmController:
             if esc.passive_trigger is PassiveTrigger.LED_CODE:
                 evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
             else:
-                near_nb = obs.nbr_mask & (forces.norm(obs.nbr_rel) < self.params.r_b)
+                near_nb = obs.nbr_mask & (obs.nbr_geometry[0] < self.params.r_b)
                 evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
@@ -286,8 +300,14 @@ class SwarmController:
         """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``."""
         p = self.params
         n = self.n
-        coh, sep = _mode_params(p, mode)
-        dist, unit = forces.unit_vectors(obs.nbr_rel)
+        # Modes change rarely from step to step: reuse the last per-agent parameter arrays.
+        cached = self._mode_cache
+        if cached is not None and np.array_equal(cached[0], mode):
+            coh, sep = cached[1]
+        else:
+            coh, sep = _mode_params(p, mode)
+            self._mode_cache = (mode.copy(), (coh, sep))
+        dist, unit = obs.nbr_geometry
         near = obs.nbr_mask & (dist < p.r_b)  # section 2.1
         count = near.sum(axis=1)
         inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
@@ -322,7 +342,7 @@ class SwarmController:
             f_e = -_masked_sum(eps[..., None] * u_e, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_f = np.zeros((n, 3))
         if p.following is not None and (mode == PASSIVE).any():
-            speed, u_v = forces.unit_vectors(obs.nbr_vel)
+            speed, u_v = obs.nbr_velocity_geometry
             fp = p.following
             eps = fp.k_f * np.log(fp.k_v * speed + fp.d_f)  # (4.6)
             f_f = _masked_sum(eps[..., None] * u_v, near) * inv_count  # (4.5)
