@@ -44,18 +44,19 @@ def run(name: str, out: Path, quick: bool) -> dict:
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
     wall = time.perf_counter() - start
     (out / f"{name}.log").write_text(proc.stdout[-20000:] + proc.stderr[-20000:])
-    return {
-        "name": name,
-        "command": " ".join(Path(c).name if c == sys.executable else c for c in cmd[1:]),
-        "returncode": proc.returncode,
-        "wall_s": wall,
-    }
+    flags = " --quick" if quick and BENCHES[name] else ""
+    shown = f"python benchmarks/{name}.py{flags} --out DIR/{name}.json"
+    return {"name": name, "command": shown, "returncode": proc.returncode, "wall_s": wall}
 
 
 def _f(v, digits: int = 2, pct: bool = False) -> str:
     if v is None or (isinstance(v, float) and v != v):
         return "–"
     return f"{100 * v:.1f} %" if pct else f"{v:.{digits}f}"
+
+
+def _p(p: float | None) -> str:
+    return "–" if p is None else f"{p:.1e}"
 
 
 def _ci(d: dict, digits: int = 2) -> str:
@@ -96,7 +97,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         ]
     lines += ["| benchmark | command | exit | wall [s] |", "|---|---|---|---|"]
     lines += [
-        f"| {r['name']} | `python benchmarks/{r['command']}` | {r['returncode']} | {r['wall_s']:.0f} |"
+        f"| {r['name']} | `{r['command']}` | {r['returncode']} | {r['wall_s']:.0f} |"
         for r in runs
     ]
     lines.append("")
@@ -138,7 +139,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         for c in study["comparisons"]:
             lines.append(
                 f"| {c['question']} | {c['a']} | {c['b']} | {_f(c['mean_a'])} | {_f(c['mean_b'])} | "
-                f"{_f(c.get('thesis_a'), 3)} | {_f(c.get('thesis_b'), 3)} | {_f(c['p_mann_whitney'], 3)} |"
+                f"{_f(c.get('thesis_a'), 3)} | {_f(c.get('thesis_b'), 3)} | {_p(c['p_mann_whitney'])} |"
             )
         lines += ["", "### Beyond the thesis", ""]
         for name, title in (
