@@ -13,8 +13,8 @@ so the runs land in ``--work`` and an interrupted study resumes.
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
 - Beyond the thesis: communication loss 0-50 %, predator speed, swarm size 3-100
-  with UVDAR (model) sensing, and the UVDAR sensor model against full render in
-  the loop.
+  with UVDAR (model) sensing, the UVDAR sensor model against full render in the loop,
+  and predator detection by the CNN against the predator's UVDAR code.
 
 Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR]``
 """
@@ -245,10 +245,18 @@ def main(argv: list[str] | None = None) -> int:
             ["model", "render"],
             ("t_d", "t_r", "min_dist_predator", "min_dist_agents"),
         ),
+        "predator_cnn_vs_uvdar": (
+            "four-uvdar-one-nocomm",
+            "predator.sensing",
+            ["uvdar", "cnn"],
+            ("t_d", "t_r", "min_dist_predator"),
+        ),
     }
     study["beyond"] = {}
     for name, (scenario, key, values, metrics) in grids.items():
         run_seeds = few if name in ("swarm_size", "sensing_model_vs_render") else seeds
+        if name == "predator_cnn_vs_uvdar":  # every control step renders RGB frames and runs the CNN
+            run_seeds = seeds[:2] if args.quick else seeds[:5]
         r = run_sweep(tasks(scenario, run_seeds, key, values), args.work / name, workers=args.workers)
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}

@@ -147,6 +147,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             ("predator_speed", "Predator speed"),
             ("swarm_size", "Swarm size with UVDAR (model) sensing"),
             ("sensing_model_vs_render", "UVDAR sensor model against full render in the loop"),
+            ("predator_cnn_vs_uvdar", "Predator detection: the CNN on RGB frames against its UVDAR code"),
         ):
             rows = study["beyond"][name]
             meta = study["beyond"][name + "_scenario"]
