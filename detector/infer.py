@@ -11,6 +11,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -86,7 +87,7 @@ class Detector:
             self.meta: dict = {}
         else:
             self.model, self.meta = load_weights(weights)
-            self.model = self.model.to(memory_format=torch.channels_last)
+        self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
 
     @staticmethod
     def _onnx_session(path: Path, threads: int | None):
@@ -111,11 +112,21 @@ class Detector:
             imgs = imgs[None]
         if imgs.ndim != 4 or imgs.shape[-1] != 3:
             raise ValueError(f"frames must be (H,W,3) RGB, got shape {imgs.shape}")
-        x = torch.from_numpy(np.ascontiguousarray(imgs)).permute(0, 3, 1, 2).float().div_(255)
+        # HWC uint8 -> NCHW float in [0, 1] in one pass (OpenCV), several times faster than
+        # permuting and scaling a tensor.
+        blob = cv2.dnn.blobFromImages(list(imgs), scalefactor=1.0 / 255.0, swapRB=False, crop=False)
         if self._session is not None:
-            return torch.from_numpy(self._session.run(None, {"image": x.contiguous().numpy()})[0])
+            return torch.from_numpy(self._session.run(None, {"image": blob})[0])
+        x = torch.from_numpy(blob)
         with torch.inference_mode():
-            return self.model(x.contiguous(memory_format=torch.channels_last))
+            # A traced, frozen graph (batch norm folded into the convolutions) per input shape:
+            # about twice as fast as the eager module on CPU.
+            key = tuple(x.shape)
+            if key not in self._traced:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # tracing warns about the shape arithmetic
+                    self._traced[key] = torch.jit.freeze(torch.jit.trace(self.model, x))
+            return self._traced[key](x)
 
     def detect(self, images: NDArray[np.uint8]) -> list[Detections]:
         """Detections of each frame (see ``Detections``)."""
