@@ -35,6 +35,7 @@ from uvdar.decode import DecoderParams, UvdarDecoder  # noqa: E402
 from uvdar.markers import CodeBook, load_codes, load_layout  # noqa: E402
 
 BINS = [2, 3, 4, 6, 8, 10, 12, 14, 16]
+BEARING_BINS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # degrees from the optical axis
 
 
 def bench_scene(switch_at: float) -> sc.Scene:
@@ -81,8 +82,9 @@ def evaluate(renderer_cls, detector: str, duration: float) -> dict:
             e = est.position[j] - centre
             bearing_err = np.degrees(np.arccos(np.clip(est.position[j] @ centre / (
                 np.linalg.norm(est.position[j]) * r + 1e-12), -1, 1)))
+            off_axis = float(np.degrees(np.arccos(np.clip(centre[2] / r, -1, 1))))  # from the optical axis
             errors.append((r, float(np.linalg.norm(e)), float(np.linalg.norm(est.position[j]) - r),
-                           bearing_err))
+                           bearing_err, off_axis))
             if est.code[j] == active_code and first_active is None and f.t >= switch:
                 first_active = f.t
     err = np.asarray(errors)
@@ -95,6 +97,13 @@ def evaluate(renderer_cls, detector: str, duration: float) -> dict:
                           "median_relative_error": float(np.median(err[sel, 1] / err[sel, 0])),
                           "median_range_bias_m": float(np.median(err[sel, 2])),
                           "median_bearing_error_deg": float(np.median(err[sel, 3]))})
+    by_bearing = []  # the same errors by the target's angle from the optical axis (fisheye: up to ~100)
+    for lo, hi in zip(BEARING_BINS[:-1], BEARING_BINS[1:]):
+        sel = (err[:, 4] >= lo) & (err[:, 4] < hi)
+        if sel.any():
+            by_bearing.append({"off_axis_deg": [lo, hi], "n": int(sel.sum()),
+                               "median_relative_error": float(np.median(err[sel, 1] / err[sel, 0])),
+                               "median_bearing_error_deg": float(np.median(err[sel, 3]))})
     band = (err[:, 0] >= 3) & (err[:, 0] <= 12)
     return {
         "renderer": renderer_cls.name, "detector": detector, "frames": len(frames),
@@ -104,6 +113,7 @@ def evaluate(renderer_cls, detector: str, duration: float) -> dict:
         "active_switch_frames": None if first_active is None else int(round((first_active - switch) * 60)),
         "fps_one_core": len(frames) / elapsed,
         "by_range": table,
+        "by_bearing": by_bearing,
         "_errors": err,
     }
 

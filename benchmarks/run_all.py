@@ -213,6 +213,16 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                 f"{_f(r['median_relative_error_3_12m'], pct=True)} | {_f(r['mean_error_m'])} | "
                 f"{r['active_switch_frames']} | {r['fps_one_core']:.0f} |"
             )
+        blobs = next((r for r in uv["results"] if r["detector"] == "blobs" and r.get("by_bearing")), None)
+        if blobs:
+            lines += ["", f"By the target's angle from the optical axis ({blobs['renderer']} frames, "
+                      f"{blobs['detector']} detector):", "",
+                      "| off-axis [deg] | estimates | median rel. position error "
+                      "| median bearing error [deg] |",
+                      "|---|---|---|---|"]
+            lines += [f"| {r['off_axis_deg'][0]:.0f}-{r['off_axis_deg'][1]:.0f} | {r['n']} | "
+                      f"{_f(r['median_relative_error'], pct=True)} | {r['median_bearing_error_deg']:.2f} |"
+                      for r in blobs["by_bearing"]]
         lines += ["", f"![uvdar]({plots_prefix}bench_uvdar.png)", ""]
 
     det = _load(out, "bench_detector")
