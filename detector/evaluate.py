@@ -44,8 +44,9 @@ def predict(
     images: list[str],
     batch: int = 8,
     progress: bool = True,
+    threshold: float | None = None,
 ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """Boxes and scores per frame of a dataset folder."""
+    """Boxes and scores (above ``threshold``, default the detector's) per frame of a dataset folder."""
     root = Path(root)
     out = {}
     for i in tqdm(range(0, len(frames), batch), desc="detect", unit="batch", disable=not progress):
@@ -55,7 +56,7 @@ def predict(
             if img is None:
                 raise ValueError(f"{root / name}: unreadable image")
             imgs.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
-        for f, d in zip(frames[i : i + batch], detector.detect(np.stack(imgs))):
+        for f, d in zip(frames[i : i + batch], detector.detect(np.stack(imgs), threshold)):
             out[f] = (d.boxes, d.scores)
     return out
 
@@ -176,14 +177,10 @@ def evaluate(
             "annotations": [a for a in gt["annotations"] if a["image_id"] in keep],
         }
     # AP is computed over every score the network gives (threshold 0.01), as COCO intends.
-    threshold = detector.threshold
-    detector.threshold = min(threshold, 0.01)
-    try:
-        preds = predict(detector, root, list(frames["frame"]), list(frames["image"]), batch, progress)
-    finally:
-        detector.threshold = threshold
+    preds = predict(detector, root, list(frames["frame"]), list(frames["image"]), batch, progress,
+                    threshold=min(detector.threshold, 0.01))
     ap = coco_ap(gt, preds)
-    per, table = range_table(labels, preds, camera, threshold)
+    per, table = range_table(labels, preds, camera, detector.threshold)
     upto20 = per[per["distance"] <= 20.0]
     return {
         "frames": len(frames),

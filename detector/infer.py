@@ -128,8 +128,9 @@ class Detector:
                     self._traced[key] = torch.jit.freeze(torch.jit.trace(self.model, x))
             return self._traced[key](x)
 
-    def detect(self, images: NDArray[np.uint8]) -> list[Detections]:
-        """Detections of each frame (see ``Detections``)."""
+    def detect(self, images: NDArray[np.uint8], threshold: float | None = None) -> list[Detections]:
+        """Detections of each frame (see ``Detections``) scoring above ``threshold`` (default:
+        the detector's)."""
         imgs = np.asarray(images)
         single = imgs.ndim == 3
         if self.camera is not None:
@@ -139,7 +140,8 @@ class Detector:
                     f"frames are {w}x{h} but the camera model is {self.camera.width}x{self.camera.height}"
                 )
         out = []
-        for d in decode(self.raw(imgs), k=self.max_detections, threshold=self.threshold):
+        threshold = self.threshold if threshold is None else threshold
+        for d in decode(self.raw(imgs), k=self.max_detections, threshold=threshold):
             d = d.numpy().astype(np.float64)
             boxes, scores = d[:, :4], d[:, 4]
             if self.camera is not None and len(d):

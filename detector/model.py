@@ -114,14 +114,18 @@ def decode(out: Tensor, k: int = 20, threshold: float = 0.05) -> list[Tensor]:
     for i in range(b):
         keep = scores[i] > threshold
         s, j = scores[i][keep], idx[i][keep]
-        ys, xs = (j // w).float(), (j % w).float()
-        size = out[i, 1:3].reshape(2, -1)[:, j].exp()
-        off = out[i, 3:5].reshape(2, -1)[:, j]
-        cx, cy = (xs + off[0]) * STRIDE, (ys + off[1]) * STRIDE
-        results.append(
-            torch.stack([cx - size[0] / 2, cy - size[1] / 2, cx + size[0] / 2, cy + size[1] / 2, s], dim=1)
-        )
+        cells = torch.stack([j % w, j // w], dim=1).float()
+        boxes = boxes_at(out[i, 1:5].reshape(4, -1)[:, j].T, cells)
+        results.append(torch.cat([boxes, s[:, None]], dim=1))
     return results
+
+
+def boxes_at(reg: Tensor, cells: Tensor) -> Tensor:
+    """Boxes ``(n,4)`` (x1 y1 x2 y2, input pixels) from regression rows ``(n,4)`` (log w,
+    log h, offset x, offset y) at output cells ``(n,2)`` (x, y)."""
+    cx, cy = (cells[:, 0] + reg[:, 2]) * STRIDE, (cells[:, 1] + reg[:, 3]) * STRIDE
+    w, h = reg[:, 0].exp(), reg[:, 1].exp()
+    return torch.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], dim=1)
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from torch import Tensor
 from tqdm import tqdm
 
-from detector.model import STRIDE, CenterNet, ModelConfig
+from detector.model import STRIDE, CenterNet, ModelConfig, boxes_at
 from detector.weights import load_weights, save_weights
 
 
@@ -149,13 +149,6 @@ def _giou(a: Tensor, b: Tensor) -> Tensor:
     return inter / union - (hull - union) / hull
 
 
-def _boxes_at(reg: Tensor, cells: Tensor) -> Tensor:
-    """Boxes ``(n,4)`` from (log w, log h, offset x, offset y) rows ``(n,4)`` at cells ``(n,2)`` (x, y)."""
-    cx, cy = (cells[:, 0] + reg[:, 2]) * STRIDE, (cells[:, 1] + reg[:, 3]) * STRIDE
-    w, h = reg[:, 0].exp(), reg[:, 1].exp()
-    return torch.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], dim=1)
-
-
 def loss(out: Tensor, tgt: dict[str, Tensor], giou_weight: float = 0.0) -> tuple[Tensor, dict[str, float]]:
     """Penalty-reduced focal loss (alpha 2, beta 4) + L1 on log size + L1 on offset, and
     with ``giou_weight`` > 0 a GIoU loss of the box at each drone's centre cell (it weighs
@@ -178,8 +171,8 @@ def loss(out: Tensor, tgt: dict[str, Tensor], giou_weight: float = 0.0) -> tuple
         b, y, x = torch.nonzero(tgt["mask"], as_tuple=True)
         if len(b):
             cells = torch.stack([x, y], dim=1).float()
-            pred = _boxes_at(out[b, 1:5, y, x], cells)
-            true = _boxes_at(tgt["reg"][b, :, y, x], cells)
+            pred = boxes_at(out[b, 1:5, y, x], cells)
+            true = boxes_at(tgt["reg"][b, :, y, x], cells)
             g = (1 - _giou(pred, true)).mean()
             total = total + giou_weight * g
             parts["giou"] = float(g.detach())

@@ -25,23 +25,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.swarm import Padded
-from detector.geometry import sphere_position
 from detector.infer import Detector
 from synth_data import occlusion
 from synth_data.drones import random_drone
-from synth_data.predator import FrameOptions, PredatorFrameRenderer, _rotation
-from uvdar.camera import default_rgb_camera
+from synth_data.predator import CV_FROM_FLU, FrameOptions, PredatorFrameRenderer, flu_rotation
+from uvdar.camera import CameraRig, MountedCamera, default_rgb_camera
 
 Vec = NDArray[np.float64]
 CAMERA_YAWS = np.deg2rad(np.arange(0, 360, 60))  # six cameras, 60 degrees apart
-# A camera looking along body x (forward), OpenCV axes: x right (-y body), y down (-z), z forward.
-_CAM_FROM_BODY_FORWARD = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 
 
-def _camera_from_body(yaw: float) -> Vec:
-    c, s = np.cos(yaw), np.sin(yaw)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return _CAM_FROM_BODY_FORWARD @ rz.T
+def rgb_rig() -> CameraRig:
+    """Six RGB cameras looking out horizontally every 60 degrees from the body centre."""
+    cam = default_rgb_camera()
+    # R_body_cam: the camera axes in body coordinates; a forward camera's are CV_FROM_FLU^T.
+    return CameraRig(tuple(
+        MountedCamera(f"rgb-{np.degrees(y):.0f}", cam, flu_rotation(y, 0.0, 0.0) @ CV_FROM_FLU.T, np.zeros(3))
+        for y in CAMERA_YAWS))
 
 
 class CnnPredatorSensing:
@@ -49,18 +49,15 @@ class CnnPredatorSensing:
 
     def __init__(self, seed: int, threshold: float = 0.3) -> None:
         self.camera = default_rgb_camera()
-        self.detector = Detector(camera=self.camera, threshold=threshold)
-        self.renderer = PredatorFrameRenderer(self.camera, FrameOptions())
-        rng = np.random.default_rng([seed, 77])
-        model = random_drone(rng, "hexa")
-        self.drone = model
+        self.rig = rgb_rig()
+        self.drone = random_drone(np.random.default_rng([seed, 77]), "hexa")
         # The predator's apparent radius (half its mean silhouette width; its bounding sphere
         # would over-estimate the range, see detector.evaluate).
-        self.radius = model.apparent_radius
-        self.detector.radius = self.radius
+        self.radius = self.drone.apparent_radius
+        self.detector = Detector(camera=self.camera, radius=self.radius, threshold=threshold)
+        self.renderer = PredatorFrameRenderer(self.camera, FrameOptions())
         self.seed = seed
         self.frame = 0
-        self.R = [_camera_from_body(y) for y in CAMERA_YAWS]
         self.timing = {"frames": 0, "render_s": 0.0, "detect_s": 0.0, "detections": 0}
 
     def _frame(self, rel_cam: Vec, R_cam_pred: Vec) -> NDArray[np.uint8]:
@@ -80,22 +77,16 @@ class CnnPredatorSensing:
         mask = np.zeros((n, 1), dtype=bool)
         speed = np.linalg.norm(predator_v[:2])
         heading = float(np.arctan2(predator_v[1], predator_v[0])) if speed > 0.1 else 0.0
-        R_world_pred = _rotation(heading, 0.0, 0.0)
+        R_world_pred = flu_rotation(heading, 0.0, 0.0)
         idx = np.nonzero(seers)[0]
         if len(idx):
-            blocked = occlusion.blocked_by_ground(own[idx], np.repeat(predator_p[None], len(idx), 0), 0.0)
-            blocked |= occlusion.blocked_by_cylinders(
-                own[idx], np.repeat(predator_p[None], len(idx), 0), obstacles.cylinders
-            )
-            blocked |= occlusion.blocked_by_boxes(
-                own[idx], np.repeat(predator_p[None], len(idx), 0), obstacles.boxes
-            )
-            idx = idx[~blocked]
+            ends = np.repeat(predator_p[None], len(idx), 0)
+            idx = idx[~occlusion.blocked_by_world(own[idx], ends, obstacles)]
         for i in idx:
             rel_body = predator_p - own[i]
             best = None
-            for R in self.R:
-                rel_cam = R @ rel_body
+            for mounted in self.rig:
+                rel_cam = mounted.body_to_camera(rel_body)[0]
                 if rel_cam[2] <= self.radius:
                     continue
                 uv = self.camera.project(rel_cam[None], clip=False)[0]
@@ -105,14 +96,14 @@ class CnnPredatorSensing:
                 ):
                     continue
                 t0 = time.perf_counter()
-                img = self._frame(rel_cam, R @ R_world_pred)
+                img = self._frame(rel_cam, mounted.R_body_cam.T @ R_world_pred)
                 t1 = time.perf_counter()
-                (d,) = self.detector.detect(img)
+                (d,) = self.detector.detect(img)  # boxes localised by (3.6)-(3.8)
                 self.timing["render_s"] += t1 - t0
                 self.timing["detect_s"] += time.perf_counter() - t1
                 self.timing["frames"] += 1
                 if len(d) and (best is None or d.scores[0] > best[0]):
-                    best = (d.scores[0], R.T @ sphere_position(d.boxes[:1], self.radius, self.camera)[0])
+                    best = (d.scores[0], mounted.camera_to_body(d.positions[:1])[0])
             if best is not None:
                 out[i, 0], mask[i, 0] = best[1], True
                 self.timing["detections"] += 1

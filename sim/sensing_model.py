@@ -91,11 +91,7 @@ class UvdarModelSensing(StatesSharing):
 
     def _visible(self, state: WorldState, observer: NDArray[np.int64], target_pos: Vec) -> NDArray[np.bool_]:
         """Line of sight from each observer to each target position ``(k,3)``."""
-        origins = state.mavs.p[observer]
-        blocked = occlusion.blocked_by_ground(origins, target_pos, 0.0)
-        blocked |= occlusion.blocked_by_cylinders(origins, target_pos, state.obstacles.cylinders)
-        blocked |= occlusion.blocked_by_boxes(origins, target_pos, state.obstacles.boxes)
-        return ~blocked
+        return ~occlusion.blocked_by_world(state.mavs.p[observer], target_pos, state.obstacles)
 
     def perceive(self, state: WorldState, t: float) -> SwarmObservation:
         n = len(state.mavs.p)

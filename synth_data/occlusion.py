@@ -80,3 +80,12 @@ def blocked_by_boxes(origins: Vec, ends: Vec, boxes: Vec) -> NDArray[np.bool_]:
 def blocked_by_ground(origins: Vec, ends: Vec, ground_z: float) -> NDArray[np.bool_]:
     """Per segment: is either end under the ground (then the segment goes through it)?"""
     return (ends[:, 2] < ground_z) | (origins[:, 2] < ground_z)
+
+
+def blocked_by_world(origins: Vec, ends: Vec, obstacles, ground_z: float = 0.0) -> NDArray[np.bool_]:
+    """Segments ``(n,3)`` to ``(n,3)`` blocked by the ground, or by the cylinders or boxes of
+    ``obstacles`` (``synth_data.scene.Obstacles``)."""
+    blocked = blocked_by_ground(origins, ends, ground_z)
+    blocked |= blocked_by_cylinders(origins, ends, obstacles.cylinders)
+    blocked |= blocked_by_boxes(origins, ends, obstacles.boxes)
+    return blocked

@@ -38,7 +38,7 @@ from uvdar.camera import PinholeCamera, default_rgb_camera
 Vec = NDArray[np.float64]
 _GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera axes -> OpenGL camera axes
 # World-like axes (x forward, y left, z up) expressed in the OpenCV camera frame.
-_CV_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+CV_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 _WINDOWS = (64, 128, 256, 512, 1024)
 
 
@@ -89,7 +89,8 @@ class FrameOptions:
             raise ValueError(f"p_empty must lie in [0, 1], got {self.p_empty}")
 
 
-def _rotation(yaw: float, pitch: float, roll: float) -> Vec:
+def flu_rotation(yaw: float, pitch: float, roll: float) -> Vec:
+    """Rotation of a body (x forward, y left, z up) by yaw, pitch and roll (rad): Rz Ry Rx."""
     cy, sy, cp, sp, cr, sr = (
         np.cos(yaw),
         np.sin(yaw),
@@ -148,7 +149,7 @@ class PredatorFrameRenderer:
         v = rng.uniform(margin, cam.height - margin)
         ray = cam.unproject(np.array([[u, v]]))[0]
         centre = dist * ray
-        R = _CV_FROM_FLU @ _rotation(rng.uniform(-np.pi, np.pi), rng.normal(0, 0.25), rng.normal(0, 0.25))
+        R = CV_FROM_FLU @ flu_rotation(rng.uniform(-np.pi, np.pi), rng.normal(0, 0.25), rng.normal(0, 0.25))
         return self.draw_drone(img, drone, R, centre, rng)
 
     def draw_drone(
@@ -221,7 +222,7 @@ class PredatorFrameRenderer:
         pose[:3, :3], pose[:3, 3] = R, centre
         scene.add(pr.Mesh.from_trimesh(drone.trimesh(), smooth=False), pose=_GL_FROM_CV @ pose)
         sun = np.eye(4)
-        sun[:3, :3] = _rotation(rng.uniform(-np.pi, np.pi), rng.uniform(-1.2, 0.3), 0.0)
+        sun[:3, :3] = flu_rotation(rng.uniform(-np.pi, np.pi), rng.uniform(-1.2, 0.3), 0.0)
         scene.add(pr.DirectionalLight(color=light_rgb, intensity=rng.uniform(2.0, 6.0)), pose=sun)
         scene.add(camera, pose=np.eye(4))
         renderer = _offscreen(pr, size, size)

@@ -11,16 +11,15 @@ import pytest
 from synth_data.backgrounds import BACKGROUNDS, background
 from synth_data.drones import FAMILIES, random_drone
 from synth_data.predator import (
+    CV_FROM_FLU,
     LABEL_COLUMNS,
     SPLITS,
     FrameOptions,
     PredatorFrameRenderer,
-    _rotation,
+    flu_rotation,
     write_predator_dataset,
 )
 from uvdar.camera import default_rgb_camera
-
-CV_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -44,7 +43,7 @@ def test_label_box_is_the_extent_of_the_projected_mesh():
     rng = np.random.default_rng(3)
     for k, (dist, u, v) in enumerate(((3.0, 300.0, 200.0), (12.0, 600.0, 120.0), (35.0, 80.0, 400.0))):
         drone = random_drone(rng, FAMILIES[k])
-        R = CV_FROM_FLU @ _rotation(0.3 + k, 0.2, -0.1)
+        R = CV_FROM_FLU @ flu_rotation(0.3 + k, 0.2, -0.1)
         centre = dist * cam.unproject(np.array([[u, v]]))[0]
         img = np.zeros((cam.height, cam.width, 3), np.float32)
         label = r.draw_drone(img, drone, R, centre, rng)
