@@ -7,14 +7,16 @@ so the runs land in ``--work`` and an interrupted study resumes.
 - Chapter 5 side by side: each scenario of Tables 5.1-5.12, A.1, A.2 over ``--seeds``
   seeds (default 20): mean and 95 % interval of t_s, t_d, t_e, t_r, minimum distances,
   collisions and escape rate, beside the thesis' numbers. The UVDAR scenarios run the
-  fitted UVDAR sensor model here (``--sensing model``); the last study compares it with
-  full render in the loop.
+  fitted UVDAR sensor model there (``--sensing model``); the 4-MAV UVDAR tables (5.5-5.8,
+  A.1, A.2) run again with full render in the loop, their default (``chapter5_render``).
 - The thesis' comparisons: escape against Boids alone, with against without
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
 - Beyond the thesis: communication loss 0-50 %, predator speed, swarm size 3-100
   with UVDAR (model) sensing, the UVDAR sensor model against full render in the loop,
-  and predator detection by the CNN against the predator's UVDAR code.
+  render sensing with and without the neighbour memory (``uvdar_hold``, 0: the thesis'
+  controller sees only the current frames), and predator detection by the CNN against
+  the predator's UVDAR code.
 
 Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR]``
 """
@@ -64,6 +66,7 @@ COMPARISONS = {  # question -> (metric, [(A, B), ...]) compared as tables
     ),
     "all see vs one sees (t_r)": ("t_r", [("5.1", "5.3"), ("5.2", "5.4"), ("5.5", "5.7"), ("5.6", "5.8")]),
 }
+RENDER_TABLES = ("5.5", "5.6", "5.7", "5.8", "A.1", "A.2")  # run again with render sensing
 THESIS_NAMES = ("t_s", "t_d", "t_e", "t_r")
 
 
@@ -79,9 +82,11 @@ def ci95(values: pd.Series) -> tuple[float | None, float | None, float | None, i
     return m, m - half, m + half, len(v)
 
 
-def side_by_side(results: pd.DataFrame) -> list[dict]:
+def side_by_side(results: pd.DataFrame, tables: tuple[str, ...] | None = None) -> list[dict]:
     rows = []
     for table, scenario in TABLES.items():
+        if tables is not None and table not in tables:
+            continue
         r = results[results["scenario"] == scenario]
         row = {"table": table, "scenario": scenario, "runs": len(r)}
         for k, name in enumerate(THESIS_NAMES):
@@ -149,11 +154,12 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
     return rows
 
 
-def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None) -> list[Task]:
+def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None,
+          render: bool = False) -> list[Task]:
     """Runs of ``scenario`` over ``seeds`` (and ``key`` over ``values``). UVDAR scenarios run
-    the fitted UVDAR sensor model unless the grid sets the sensing: their default, render
-    sensing, costs about a minute a run (its agreement with the model is its own study)."""
-    base = (("sensing", "model"),) if "uvdar" in scenario and key != "sensing" else ()
+    the fitted UVDAR sensor model unless the grid sets the sensing or ``render``: their
+    default, render sensing, costs about half a minute a run."""
+    base = (("sensing", "model"),) if "uvdar" in scenario and key != "sensing" and not render else ()
     if key is None:
         return [Task(scenario, s, base) for s in seeds]
     return [Task(scenario, s, base + ((key, v),)) for v in values for s in seeds]
@@ -224,6 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
     res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
     study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
+    render_seeds = seeds[:1] if args.quick else seeds
+    ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
+    res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
+    study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
+    study["chapter5_render_seeds"] = render_seeds
     few = seeds[: max(3, n // 2)]
     grids = {
         "comm_loss": ("six-states-one-comm", "comm.loss", [0.0, 0.1, 0.25, 0.5], ("t_r", "t_d")),
@@ -245,6 +256,12 @@ def main(argv: list[str] | None = None) -> int:
             ["model", "render"],
             ("t_d", "t_r", "min_dist_predator", "min_dist_agents"),
         ),
+        "render_memory": (
+            "four-uvdar-all-comm",
+            "uvdar_hold",
+            [0.0, 1.0],
+            ("t_r", "min_dist_predator", "min_dist_agents"),
+        ),
         "predator_cnn_vs_uvdar": (
             "four-uvdar-one-nocomm",
             "predator.sensing",
@@ -254,10 +271,13 @@ def main(argv: list[str] | None = None) -> int:
     }
     study["beyond"] = {}
     for name, (scenario, key, values, metrics) in grids.items():
-        run_seeds = few if name in ("swarm_size", "sensing_model_vs_render") else seeds
+        run_seeds = few if name == "swarm_size" else seeds
+        if name in ("sensing_model_vs_render", "render_memory"):  # render sensing: ~30 s a run
+            run_seeds = seeds[:2] if args.quick else seeds[:10]
         if name == "predator_cnn_vs_uvdar":  # every control step renders RGB frames and runs the CNN
             run_seeds = seeds[:2] if args.quick else seeds[:5]
-        r = run_sweep(tasks(scenario, run_seeds, key, values), args.work / name, workers=args.workers)
+        r = run_sweep(tasks(scenario, run_seeds, key, values, render=name == "render_memory"),
+                      args.work / name, workers=args.workers)
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}
     study["wall_s"] = time.perf_counter() - start

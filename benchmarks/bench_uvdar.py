@@ -2,13 +2,14 @@
 
 Three quadrotors fly in front of the observer's left UV camera (the real calibration)
 between 2 and 16 m, blinking Manchester codes; one switches to the active-mode code
-half-way. Frames come from the analytic renderer (noise, blur, halo, background) and in
-the standard UVDAR simulation's style (flat background, discs of the plugin's size,
-1-px points far away). For each renderer and each detector (the real system's
-FAST-like ring test, and connected components) it reports code identification,
-position error against range (table, and a plot in the results folder), how many
-frames the active-code switch takes to show, and frames/s of detection + tracking +
-identification + pose on one pinned core.
+half-way; a fourth circles the observer at 7 m, through every angle from the optical
+axis out to the fisheye's edge (the errors by bearing). Frames come from the analytic
+renderer (noise, blur, halo, background) and in the standard UVDAR simulation's style
+(flat background, discs of the plugin's size, 1-px points far away). For each renderer
+and each detector (the real system's FAST-like ring test, and connected components) it
+reports code identification, position error against range and bearing (tables, and a
+plot in the results folder), how many frames the active-code switch takes to show, and
+frames/s of detection + tracking + identification + pose on one pinned core.
 
 Run: ``python benchmarks/bench_uvdar.py [--quick] [--out FILE]``
 """
@@ -46,6 +47,9 @@ def bench_scene(switch_at: float) -> sc.Scene:
         sc.Target(3, sc.Waypoints(((0.0, 4.0, 6.0, 2.5), (20.0, -6.0, 14.0, 3.5)), yaw=0.7), layout,
                   clock_offset=0.009, active_from=switch_at),
         sc.Target(5, sc.Circle((0.0, 9.0, 3.0), 3.0, 12.0, yaw_rate=0.5), layout, clock_offset=0.013),
+        # Around the observer at 7 m: every angle from the optical axis, out to the fisheye's edge.
+        sc.Target(7, sc.Circle((0.0, 0.0, 3.4), 7.0, 20.0, phase=np.pi / 2, yaw_rate=-0.4), layout,
+                  clock_offset=0.006),
     )
     return sc.Scene(observer=sc.Static((0.0, 0.0, 3.0)), rig=default_rig(), targets=targets,
                     codebook=CodeBook(load_codes()))

@@ -73,6 +73,26 @@ def _load(out: Path, name: str) -> dict | None:
     return json.loads(p.read_text()) if p.is_file() else None
 
 
+def _chapter5_table(rows: list[dict]) -> list[str]:
+    lines = [
+        "| table | scenario | t_s thesis | t_s | t_d thesis | t_d | t_e thesis | t_e | t_r thesis | t_r "
+        "| min d pred [m] | min d MAVs [m] | collisions MAV-MAV / MAV-pred | escape rate |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = []
+        for k in ("t_s", "t_d", "t_e", "t_r"):
+            cells += [_f(r[k]["thesis"], 3), f"{_ci(r[k])} ({r[k]['runs_defined']})"]
+        lines.append(
+            f"| {r['table']} | {r['scenario']} | "
+            + " | ".join(cells)
+            + f" | {_ci(r['min_dist_predator'])} | {_ci(r['min_dist_agents'])} | "
+            f"{r['collisions']['mav_mav']} / {r['collisions']['mav_predator']} | "
+            f"{_f(r['escape_rate'], pct=True)} |"
+        )
+    return lines
+
+
 def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> str:
     lines = [
         "# Benchmarks",
@@ -112,21 +132,17 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "project's mean [95 % interval]. t_e is undefined where nobody escapes (Boids alone); "
             "'runs' counts the seeds where the time is defined. Script: `bench_study.py`.",
             "",
-            "| table | scenario | t_s thesis | t_s | t_d thesis | t_d | t_e thesis | t_e | t_r thesis | t_r "
-            "| min d pred [m] | min d MAVs [m] | collisions MAV-MAV / MAV-pred | escape rate |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for r in study["chapter5"]:
-            cells = []
-            for k in ("t_s", "t_d", "t_e", "t_r"):
-                cells += [_f(r[k]["thesis"], 3), f"{_ci(r[k])} ({r[k]['runs_defined']})"]
-            lines.append(
-                f"| {r['table']} | {r['scenario']} | "
-                + " | ".join(cells)
-                + f" | {_ci(r['min_dist_predator'])} | {_ci(r['min_dist_agents'])} | "
-                f"{r['collisions']['mav_mav']} / {r['collisions']['mav_predator']} | "
-                f"{_f(r['escape_rate'], pct=True)} |"
-            )
+        lines += _chapter5_table(study["chapter5"])
+        if study.get("chapter5_render"):
+            lines += [
+                "",
+                f"The 4-MAV UVDAR tables again with full render sensing in the loop (their default: "
+                f"rendered UV frames decoded by the pipeline at 60 Hz), over "
+                f"{len(study['chapter5_render_seeds'])} seeds:",
+                "",
+            ]
+            lines += _chapter5_table(study["chapter5_render"])
         lines += [
             "",
             "### The thesis' comparisons",
@@ -147,8 +163,11 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             ("predator_speed", "Predator speed"),
             ("swarm_size", "Swarm size with UVDAR (model) sensing"),
             ("sensing_model_vs_render", "UVDAR sensor model against full render in the loop"),
+            ("render_memory", "Render sensing without (0, the thesis) and with the neighbour memory [s]"),
             ("predator_cnn_vs_uvdar", "Predator detection: the CNN on RGB frames against its UVDAR code"),
         ):
+            if name not in study["beyond"]:
+                continue
             rows = study["beyond"][name]
             meta = study["beyond"][name + "_scenario"]
             key = next(

@@ -87,6 +87,7 @@ class Detector:
             self.meta: dict = {}
         else:
             self.model, self.meta = load_weights(weights)
+            self.model = self.model.to(memory_format=torch.channels_last)
         self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
 
     @staticmethod
@@ -117,16 +118,18 @@ class Detector:
         blob = cv2.dnn.blobFromImages(list(imgs), scalefactor=1.0 / 255.0, swapRB=False, crop=False)
         if self._session is not None:
             return torch.from_numpy(self._session.run(None, {"image": blob})[0])
-        x = torch.from_numpy(blob)
+        # Channels-last (NHWC) tensors: oneDNN runs the depthwise convolutions about twice as
+        # fast in that layout on CPU.
+        x = torch.from_numpy(blob).contiguous(memory_format=torch.channels_last)
         with torch.inference_mode():
             # A traced, frozen graph (batch norm folded into the convolutions) per input shape:
-            # about twice as fast as the eager module on CPU.
+            # together with the layout, 2-3 times the eager module's frames/s on 2 cores.
             key = tuple(x.shape)
             if key not in self._traced:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")  # tracing warns about the shape arithmetic
                     self._traced[key] = torch.jit.freeze(torch.jit.trace(self.model, x))
-            return self._traced[key](x)
+            return self._traced[key](x).contiguous()
 
     def detect(self, images: NDArray[np.uint8], threshold: float | None = None) -> list[Detections]:
         """Detections of each frame (see ``Detections``) scoring above ``threshold`` (default:

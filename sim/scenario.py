@@ -151,6 +151,9 @@ class SimScenarioSpec(Strict):
     velocity_noise: NonNegativeFloat = 0.0  # m/s, per axis, white (the shared estimate is smooth)
     tracking: Literal["none", "kalman"] = "none"
     uvdar_noise_scale: PositiveFloat = 1.0  # --sensing model: multiplies the fitted errors
+    # --sensing render: s a MAV predicts a neighbour its decoder lost, or one seen as a single
+    # spot (sim.sensing_render.NeighbourMemory); 0: only what the current frames show (thesis)
+    uvdar_hold: NonNegativeFloat = 1.0
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5

@@ -59,6 +59,87 @@ class History:
         return pp[k] * (1 - w) + pp[k1] * w
 
 
+@dataclass
+class _Remembered:
+    t_fix: float  # s, last estimate with a range
+    p: Vec  # world position then
+    v: Vec  # world velocity, from the ranged estimates
+    range_var: float  # m^2, of the range then
+    t_seen: float  # s, last estimate of any kind
+    active: bool
+
+
+class NeighbourMemory:
+    """What one MAV keeps of the vehicles it sees between frames (beyond the thesis, whose
+    controller sees only what the current frames show).
+
+    A vehicle decoded with a range (the spread of two or more spots) is remembered: its
+    position, and a velocity smoothed over the ranged estimates. Its predicted position
+    dead-reckons on that velocity for at most ``hold`` seconds (then stays put), with a range
+    variance growing by ``speed_std`` m/s. A new ranged estimate is fused with the prediction
+    along the measured bearing (inverse-variance weights on the ranges). An estimate without
+    a range (a single spot: the decoder's default range) keeps the measured bearing and takes
+    the predicted range; two MAVs closing head-on sit in each other's blind cones and see
+    single spots until they meet. A vehicle the decoder lost (blind seam, a hub in the way,
+    the dark frames of a code switch) is predicted on for ``hold`` seconds; a vehicle first
+    seen with the shared active-mode code is the remembered neighbour within ``gate`` rad of
+    its bearing, if any. Bearing-only sightings keep a vehicle for at most ``keep`` seconds
+    after its last range. ``hold`` 0: no memory.
+    """
+
+    def __init__(self, hold: float, gate: float = 0.3, smoothing: float = 0.3,
+                 speed_std: float = 2.0, keep: float = 5.0) -> None:
+        self.hold, self.gate, self.smoothing = hold, gate, smoothing
+        self.speed_std, self.keep = speed_std, keep
+        self.known: dict[int, _Remembered] = {}
+
+    def forget(self, t: float) -> None:
+        self.known = {k: m for k, m in self.known.items()
+                      if t - m.t_seen <= self.hold and t - m.t_fix <= self.keep}
+
+    def predicted(self, key: int, t: float, own: Vec) -> Vec:
+        """Relative position of ``key`` predicted at ``t`` from ``own`` (world)."""
+        m = self.known[key]
+        return m.p + m.v * min(t - m.t_fix, self.hold) - own
+
+    def nearest(self, t: float, own: Vec, rel: Vec, exclude: set[int]) -> int | None:
+        """The remembered vehicle within ``gate`` rad of the bearing of ``rel``, if any."""
+        unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+        best, best_angle = None, self.gate
+        for k in self.known:
+            if k in exclude:
+                continue
+            q = self.predicted(k, t, own)
+            angle = float(np.arccos(np.clip(unit @ q / max(float(np.linalg.norm(q)), 1e-9), -1.0, 1.0)))
+            if angle <= best_angle:
+                best, best_angle = k, angle
+        return best
+
+    def observe(self, key: int, t: float, own: Vec, rel: Vec, range_std: float, active: bool) -> Vec | None:
+        """Fuse an estimate of vehicle ``key``; returns its relative position, or None for a
+        bearing-only estimate of a vehicle not remembered (its range is unknown)."""
+        unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+        m = self.known.get(key)
+        if range_std >= MAX_RANGE_STD:  # a bearing: the remembered range along it
+            if m is None:
+                return None
+            m.t_seen, m.active = t, active
+            return unit * float(np.linalg.norm(self.predicted(key, t, own)))
+        if m is None:
+            self.known[key] = _Remembered(t, own + rel, np.zeros(3), range_std**2, t, active)
+            return rel
+        dt = t - m.t_fix
+        prior_var = m.range_var + (self.speed_std * min(dt, self.hold)) ** 2
+        r_pred = float(np.linalg.norm(self.predicted(key, t, own)))
+        var = range_std**2
+        r = (r_pred / prior_var + float(np.linalg.norm(rel)) / var) / (1 / prior_var + 1 / var)
+        world = own + unit * r
+        if dt > 0:
+            m.v = (1 - self.smoothing) * m.v + self.smoothing * (world - m.p) / dt
+        m.t_fix, m.p, m.range_var, m.t_seen, m.active = t, world, 1 / (1 / prior_var + 1 / var), t, active
+        return world - own
+
+
 @dataclass(frozen=True)
 class Recorded:
     """A vehicle's trajectory read from the shared history (row ``row``), level, yaw 0."""
@@ -105,8 +186,10 @@ class UvdarRenderSensing(UvdarModelSensing):
             self.scenes.append((scene, others))
             self.renderers.append([AnalyticRenderer(scene, cam, SensorParams(),
                                                     seed=int(rng.integers(1 << 30))) for cam in rig])
-            self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, DecoderParams())
-                                  for cam in rig])
+            params = DecoderParams(shared_targets=(self.book.active_target,))
+            self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params) for cam in rig])
+        self.memory = [NeighbourMemory(sc_.spec.uvdar_hold) for _ in range(n)]
+        self.predator_memory = [NeighbourMemory(sc_.spec.uvdar_hold) for _ in range(n)]
         self.was_active = np.zeros(n, dtype=bool)
         self.t_rendered = -np.inf
         self.timing = {"render_s": 0.0, "decode_s": 0.0, "frames": 0}  # where the time goes
@@ -129,6 +212,54 @@ class UvdarRenderSensing(UvdarModelSensing):
                     scene.set_active_window(k, -np.inf, -np.inf)
         self.was_active = active
 
+    def _remembered(self, i: int, t: float, own: Vec, seen: list[tuple[int | None, int, Vec, float, bool]],
+                    n: int) -> list[tuple[int, Vec, bool]]:
+        """Rows (id, relative position, active code) of observer ``i`` from its decoded
+        neighbours ``seen`` (MAV index or None, id, position, range std, active code) and its
+        ``NeighbourMemory``; without memory (``uvdar_hold`` 0) the decoded estimates as they are."""
+        memory = self.memory[i]
+        if memory.hold <= 0:
+            return [(out, rel, active) for _, out, rel, _, active in seen]
+        memory.forget(t)
+        taken = {key for key, *_ in seen if key is not None}
+        rows = []
+        for key, out, rel, range_std, active in seen:
+            if key is None:  # an unnamed escaping vehicle: the remembered one on its bearing
+                key = memory.nearest(t, own, rel, taken)
+                if key is None:
+                    rows.append((out, rel, active))
+                    continue
+                out = n + key
+                taken.add(key)
+            fused = memory.observe(key, t, own, rel, range_std, active)
+            rows.append((out, rel if fused is None else fused, active))
+        for key, m in memory.known.items():
+            if key not in taken:  # lost: predicted on
+                rows.append((n + key if m.active else key, memory.predicted(key, t, own), m.active))
+        return rows
+
+    def _predator(self, i: int, t: float, own: Vec, seen: tuple[Vec, float] | None) -> Vec | None:
+        """Where observer ``i`` places the predator from its decoded code (position, range
+        std), or None. A predator seen as one LED spot has no range: without memory it cannot
+        be placed within d_E1, so it does not count as detected; with memory its range is
+        the remembered one, and a predator lost for less than ``uvdar_hold`` is predicted on."""
+        memory = self.predator_memory[i]
+        if memory.hold <= 0:
+            return seen[0] if seen is not None and seen[1] < MAX_RANGE_STD else None
+        memory.forget(t)
+        if seen is not None:
+            return memory.observe(0, t, own, seen[0], seen[1], False)
+        return memory.predicted(0, t, own) if 0 in memory.known else None
+
+    def _pseudo_id(self, instance: int, n: int) -> int:
+        """A neighbour id (>= n, never a MAV's) for an instance label of the active-mode code:
+        n + j for the markers the decoder followed from MAV j's own code, other labels
+        above 2n (even: another target's code, odd: a vehicle first seen with f_AM)."""
+        if instance >= 0:
+            match = np.nonzero(self.identity == instance)[0]
+            return n + int(match[0]) if len(match) else 2 * n + 2 * instance
+        return 2 * n + 2 * (-instance) + 1
+
     def perceive(self, state: WorldState, t: float) -> SwarmObservation:
         n = len(state.mavs.p)
         self._switch_codes(t)
@@ -136,6 +267,7 @@ class UvdarRenderSensing(UvdarModelSensing):
         frame_times = np.arange(np.floor(start * FPS) + 1, np.floor(t * FPS) + 1) / FPS
         self.t_rendered = t
         rows: list[list[tuple[int, Vec, bool]]] = [[] for _ in range(n)]
+        own = state.mavs.p
         pred_rel = np.zeros((n, 3))
         sees = np.zeros(n, dtype=bool)
         for i in range(n):
@@ -152,24 +284,29 @@ class UvdarRenderSensing(UvdarModelSensing):
                 self.timing["frames"] += len(frames)
                 if est is not None:
                     latest[cam.name] = est
-            if not latest:
-                continue
-            fused = fuse_rig(latest, self.rig)
-            for k in range(len(fused)):
+            seen: list[tuple[int | None, int, Vec, float, bool]] = []
+            predator: tuple[Vec, float] | None = None
+            fused = fuse_rig(latest, self.rig) if latest else None
+            for k in range(len(fused) if fused is not None else 0):
                 target = int(fused.target[k])
                 b = fused.position[k] / max(np.linalg.norm(fused.position[k]), 1e-9)
                 range_std = float(np.sqrt(b @ fused.covariance[k] @ b))
                 if target == self.book.predator_target:
-                    # A predator seen as one LED spot has no range: it cannot be placed
-                    # within d_E1, so it does not count as detected.
-                    if range_std < MAX_RANGE_STD:
-                        pred_rel[i], sees[i] = fused.position[k], bool(self.seers[i])
+                    predator = (fused.position[k], range_std)
                 elif target == self.book.active_target:
-                    rows[i].append((n + k, fused.position[k], True))  # an escaping MAV: no identity
+                    # An escaping MAV shows no identity; the decoder still tells the MAVs that
+                    # share the code apart (its instance labels), which key them here.
+                    out = self._pseudo_id(int(fused.instance[k]), n)
+                    seen.append((out - n if out < 2 * n else None, out, fused.position[k], range_std, True))
                 else:
                     match = np.nonzero(self.identity == target)[0]
                     if len(match) and match[0] != i:
-                        rows[i].append((int(match[0]), fused.position[k], False))
+                        j = int(match[0])
+                        seen.append((j, j, fused.position[k], range_std, False))
+            rows[i] = self._remembered(i, t, own[i], seen, n)
+            rel_pred = self._predator(i, t, own[i], predator)
+            if rel_pred is not None:
+                pred_rel[i], sees[i] = rel_pred, bool(self.seers[i])
         width = max(1, max(len(r) for r in rows))
         ids = np.full((n, width), -1, dtype=np.int64)
         rel = np.zeros((n, width, 3))

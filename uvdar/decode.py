@@ -18,7 +18,7 @@ from uvdar.camera import CameraModel
 from uvdar.detect import Blobs, detect_blobs, detect_fast_ring
 from uvdar.markers import CodeSet, LedLayout
 from uvdar.pose import SpreadModel, estimate_position
-from uvdar.track import MarkerTracker, TrackerParams, make_matcher
+from uvdar.track import MarkerTracker, Track, TrackerParams, make_matcher
 
 Vec = NDArray[np.float64]
 
@@ -34,11 +34,17 @@ class TargetEstimates:
     covariance: Vec  # (n,3,3) m^2
     n_markers: NDArray[np.int64]  # (n,)
     code: NDArray[np.int64]  # (n,) code index seen (the most frequent among the target's markers)
+    # (n,) which vehicle showing the target's code: the target itself for a code only one
+    # vehicle shows; for a shared code (``DecoderParams.shared_targets``) a label that lasts
+    # while the decoder follows that vehicle (``UvdarDecoder`` explains them). None: ``target``.
+    instance: NDArray[np.int64] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.target)
+        if self.instance is None:
+            object.__setattr__(self, "instance", np.asarray(self.target, dtype=np.int64).copy())
         for name, shape in (("position", (n, 3)), ("covariance", (n, 3, 3)), ("n_markers", (n,)),
-                            ("code", (n,))):
+                            ("code", (n,)), ("instance", (n,))):
             if np.shape(getattr(self, name)) != shape:
                 raise ValueError(f"TargetEstimates.{name} must have shape {shape}")
 
@@ -55,28 +61,51 @@ class DecoderParams:
     max_area: int = 400  # px, larger bright regions (the sun) are not markers
     max_errors: int = 1  # bit errors allowed in cyclic code matching
     tracker: TrackerParams = TrackerParams()
+    # Targets whose code several vehicles may show at once (the active-mode code f_AM of
+    # section 4.4.2): their markers are split into one estimate per vehicle.
+    shared_targets: tuple[int, ...] = ()
+    instance_gate: float = 60.0  # px, a new marker of a shared code joins a vehicle this close
+    origin_frames: int = 12  # frames a marker must show one target's code to be that target's
 
 
 def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
     """Fuse the cameras of a rig: each camera's estimates to the body frame
     (p_b = R p_c + t, C_b = R C_c R'), then one information-weighted estimate per target
-    (C = (sum C_i^-1)^-1, p = C sum C_i^-1 p_i). Frame and time from the first camera."""
-    by_target: dict[int, list[tuple[Vec, Vec, int, int]]] = {}
+    and instance (C = (sum C_i^-1)^-1, p = C sum C_i^-1 p_i). Instances a camera labelled
+    itself (negative) stay that camera's: their labels become ``label * cameras - index``,
+    unique in the rig. The range along the fused bearing is the cameras' ranges' inverse-
+    variance mean (no triangulation over the rig's baseline). Frame and time from the
+    first camera."""
+    by_target: dict[tuple[int, int], list[tuple[Vec, Vec, int, int]]] = {}
     first = next(iter(estimates.values()))
-    for name, est in estimates.items():
+    cams = len(estimates)
+    for index, (name, est) in enumerate(estimates.items()):
         cam = rig[name]
         R, t = cam.R_body_cam, cam.t_body_cam
         for k in range(len(est)):
             p = R @ est.position[k] + t
             C = R @ est.covariance[k] @ R.T
-            by_target.setdefault(int(est.target[k]), []).append((p, C, int(est.n_markers[k]),
-                                                                 int(est.code[k])))
-    targets, pos, cov, count, code = [], [], [], [], []
-    for target, parts in sorted(by_target.items()):
+            inst = int(est.instance[k])
+            key = (int(est.target[k]), inst if inst >= 0 else inst * cams - index)
+            by_target.setdefault(key, []).append((p, C, int(est.n_markers[k]), int(est.code[k])))
+    targets, instances, pos, cov, count, code = [], [], [], [], [], []
+    for (target, inst), parts in sorted(by_target.items()):
         info = sum(np.linalg.inv(C) for _, C, _, _ in parts)
         C = np.linalg.inv(info)
         p = C @ sum(np.linalg.solve(Ci, pi) for pi, Ci, _, _ in parts)
+        if len(parts) > 1:
+            # The range comes from the spread of each camera's spots, not from the 0.2 m
+            # between the cameras: two rays through a single spot each, both at the default
+            # range, must not triangulate to a confident range. Along the fused bearing u:
+            # the inverse-variance mean of the cameras' ranges and its variance, never less.
+            u = p / max(float(np.linalg.norm(p)), 1e-9)
+            var = np.array([u @ Ci @ u for _, Ci, _, _ in parts])
+            r = float(np.sum([u @ pi for pi, _, _, _ in parts] / var) / np.sum(1 / var))
+            var_r = float(1 / np.sum(1 / var))
+            p = u * r
+            C = C + max(var_r - float(u @ C @ u), 0.0) * np.outer(u, u)
         targets.append(target)
+        instances.append(inst)
         pos.append(p)
         cov.append(C)
         count.append(sum(n for _, _, n, _ in parts))
@@ -86,11 +115,20 @@ def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
                            position=np.asarray(pos).reshape(n, 3),
                            covariance=np.asarray(cov).reshape(n, 3, 3),
                            n_markers=np.asarray(count, dtype=np.int64),
-                           code=np.asarray(code, dtype=np.int64))
+                           code=np.asarray(code, dtype=np.int64),
+                           instance=np.asarray(instances, dtype=np.int64))
 
 
 class UvdarDecoder:
-    """Decodes the frames of one camera, in order."""
+    """Decodes the frames of one camera, in order.
+
+    Markers of a shared code (``DecoderParams.shared_targets``: several vehicles may blink
+    f_AM at once) are told apart by their tracks: a marker that showed a vehicle's own
+    code before the switch keeps that vehicle as its instance label (the tracker follows
+    the blob through the change of code); a marker first seen with the shared code joins
+    the nearest labelled marker of that code within ``instance_gate`` px, or starts a new
+    vehicle with a fresh negative label. One estimate per (target, instance).
+    """
 
     def __init__(self, camera: CameraModel, layout: LedLayout, codes: CodeSet, fps: float,
                  params: DecoderParams | None = None, mask: NDArray[np.bool_] | None = None) -> None:
@@ -105,6 +143,10 @@ class UvdarDecoder:
         self.matcher = make_matcher(codes, fps, self.params.max_errors)
         self.model = SpreadModel.from_layout(layout)
         self._bearing_std = 0.7 / max(camera.width, 1) * np.pi  # ~0.7 px of a 180 deg fisheye
+        self._origin: dict[int, int] = {}  # track id -> the last unshared target it showed
+        self._streak: dict[int, tuple[int, int]] = {}  # track id -> (target, frames in a row)
+        self._label: dict[int, int] = {}  # track id -> instance label while it shows a shared code
+        self._fresh = 0
 
     def detect(self, image: NDArray[np.uint8]) -> Blobs:
         """Markers of one frame with the configured detector."""
@@ -116,28 +158,74 @@ class UvdarDecoder:
             return detect_fast_ring(image, p.threshold, mask=self.mask)
         return detect_blobs(image, p.threshold, p.max_area, mask=self.mask)
 
+    def _instances(self, tracks: list[Track], members: list[int], frame: int) -> list[int]:
+        """Instance labels of the tracks ``members`` (indices) showing one shared code."""
+        labels: dict[int, int] = {}
+        fresh = []
+        for i in members:
+            tid = tracks[i].id
+            if tid in self._label:
+                labels[i] = self._label[tid]
+            elif tid in self._origin:
+                labels[i] = self._origin[tid]
+            else:
+                fresh.append(i)
+        for i in sorted(fresh, key=lambda i: tracks[i].id):
+            uv = tracks[i].predict(frame)
+            near = [(float(np.linalg.norm(tracks[j].predict(frame) - uv)), j) for j in labels]
+            d, j = min(near, default=(np.inf, -1))
+            if d <= self.params.instance_gate:
+                labels[i] = labels[j]
+            else:
+                self._fresh += 1
+                labels[i] = -self._fresh
+        for i, label in labels.items():
+            self._label[tracks[i].id] = label
+        return [labels[i] for i in members]
+
     def process(self, image: NDArray[np.uint8], frame: int, t: float) -> TargetEstimates:
         """Decode one frame (frames must come in order)."""
         blobs = self.detect(image)
         tracks = self.tracker.update(frame, blobs)
         codes, _ = self.matcher.match([tr.bits for tr in tracks])
-        groups: dict[int, list[int]] = {}
+        shared = set(self.params.shared_targets)
+        live = {tr.id for tr in tracks}
+        self._origin = {k: v for k, v in self._origin.items() if k in live}
+        self._streak = {k: v for k, v in self._streak.items() if k in live}
+        self._label = {k: v for k, v in self._label.items() if k in live}
+        by_target: dict[int, list[int]] = {}
         for i, (tr, c) in enumerate(zip(tracks, codes)):
             # A target's markers: identified tracks seen within the last few frames.
             if c >= 0 and frame - tr.last_seen <= self.params.tracker.max_missed:
-                groups.setdefault(int(c) // self.signals, []).append(i)
-        targets, pos, cov, count, shown = [], [], [], [], []
+                target = int(c) // self.signals
+                by_target.setdefault(target, []).append(i)
+                if target not in shared:
+                    # Only a code read for a while names the marker's vehicle: a marker
+                    # whose code is changing matches other codes for a frame or two.
+                    last, run = self._streak.get(tr.id, (target, 0))
+                    run = run + 1 if last == target else 1
+                    self._streak[tr.id] = (target, run)
+                    if run >= self.params.origin_frames:
+                        self._origin[tr.id] = target
+                        self._label.pop(tr.id, None)
+        groups: dict[tuple[int, int], list[int]] = {}
+        for target, members in by_target.items():
+            labels = self._instances(tracks, members, frame) if target in shared else [target] * len(members)
+            for i, label in zip(members, labels):
+                groups.setdefault((target, label), []).append(i)
+        targets, instances, pos, cov, count, shown = [], [], [], [], [], []
         order = [i for _, members in sorted(groups.items()) for i in members]
         all_bearings = (self.camera.unproject(np.array([tracks[i].predict(frame) for i in order]))
                         if order else np.zeros((0, 3)))
         bearing_of = dict(zip(order, all_bearings))
-        for target, members in sorted(groups.items()):
+        for (target, label), members in sorted(groups.items()):
             bearings = np.array([bearing_of[i] for i in members])
             ok = np.isfinite(bearings).all(axis=1)
             if not ok.any():
                 continue
             est = estimate_position(bearings[ok], self.model, self._bearing_std)
             targets.append(target)
+            instances.append(label)
             pos.append(est.position)
             cov.append(est.covariance)
             count.append(est.n_markers)
@@ -148,4 +236,5 @@ class UvdarDecoder:
                                position=np.asarray(pos).reshape(n, 3),
                                covariance=np.asarray(cov).reshape(n, 3, 3),
                                n_markers=np.asarray(count, dtype=np.int64),
-                               code=np.asarray(shown, dtype=np.int64))
+                               code=np.asarray(shown, dtype=np.int64),
+                               instance=np.asarray(instances, dtype=np.int64))

@@ -170,3 +170,65 @@ def test_rig_fusion_weights_by_information():
     assert len(fused) == 1 and fused.n_markers[0] == 3
     assert np.linalg.norm(fused.position[0] - body) < 0.02  # dominated by the precise camera
     assert fused.covariance[0, 0, 0] < 0.01
+
+
+def decode_two_escaping(params: DecoderParams) -> tuple[object, np.ndarray]:
+    """Two MAVs left of the observer (4 m apart) switch to the shared active-mode code at
+    0.5 s; the left camera's estimates after 1.5 s, and the MAVs' true camera-frame centres."""
+    from synth_data import scene as sc
+    from uvdar.camera import default_rig
+    from uvdar.markers import CodeBook
+
+    codes = load_codes(bit_rate=60.0)
+    book = CodeBook(codes)
+    layout = load_layout()
+    rig = default_rig()
+    where = [(-2.0, 5.0, 0.0), (2.0, 5.0, 0.0)]
+    targets = tuple(sc.Target(k, sc.Static(p), layout, clock_offset=0.4 / 60, active_from=0.5)
+                    for k, p in enumerate(where))
+    scene = sc.Scene(observer=sc.Static((0.0, 0.0, 0.0)), rig=rig, targets=targets, codebook=book)
+    cam = rig["left"]
+    dec = UvdarDecoder(cam.model, layout, codes, 60.0, params)
+    times = np.arange(1, 91) / 60.0
+    est = None
+    for k, f in enumerate(AnalyticRenderer(scene, cam, seed=0).render_batch(times)):
+        est = dec.process(f.image, k, f.t)
+    return est, cam.body_to_camera(np.array(where))
+
+
+def test_vehicles_sharing_the_active_code_are_told_apart():
+    from uvdar.markers import CodeBook
+
+    active = CodeBook(load_codes(bit_rate=60.0)).active_target
+    merged, _ = decode_two_escaping(DecoderParams())
+    assert list(merged.target) == [active]  # one code, one estimate: the two MAVs are merged
+    est, true = decode_two_escaping(DecoderParams(shared_targets=(active,)))
+    assert list(est.target) == [active, active]
+    # Each vehicle keeps the identity its markers showed before the switch as its instance.
+    assert sorted(est.instance.tolist()) == [0, 1]
+    for k in range(2):
+        centre = true[int(est.instance[k])]
+        assert np.linalg.norm(est.position[k] - centre) < 0.15 * np.linalg.norm(centre)
+
+
+def test_rig_fusion_does_not_triangulate_two_single_spots():
+    """Straight ahead both fisheyes see one spot of a MAV 1.5 m away; each puts it at the
+    decoder's default range (8 m, 6 m spread). Their 0.2 m baseline must not make that a
+    confident 8 m."""
+    from uvdar.camera import default_rig
+    from uvdar.decode import TargetEstimates, fuse_rig
+
+    rig = default_rig()
+    model = SpreadModel.from_layout(load_layout())
+    target = np.array([1.5, 0.0, 0.0])
+    parts = {}
+    for name in ("left", "right"):
+        cam = rig[name]
+        ray = cam.body_to_camera(target[None])[0]
+        est = estimate_position((ray / np.linalg.norm(ray))[None], model, 0.003)
+        parts[name] = TargetEstimates(0, 0.0, np.array([3]), est.position[None], est.covariance[None],
+                                      np.array([1]), np.array([3]))
+    fused = fuse_rig(parts, rig)
+    u = fused.position[0] / np.linalg.norm(fused.position[0])
+    assert np.sqrt(u @ fused.covariance[0] @ u) > 4.0  # two 6 m spreads: ~6/sqrt(2), not a few cm
+    assert np.linalg.norm(fused.position[0]) == pytest.approx(model.default_range, rel=0.05)
