@@ -5,8 +5,9 @@ Backbone: a strided stem, then depthwise-separable residual stages at strides 4,
 heads predict per cell: the centre heatmap of drones (sigmoid), the box size
 (log of width and height in pixels) and the sub-cell offset of the centre
 (Zhou et al., "Objects as Points", 2019). Decoding: 3x3 max-pool peak picking,
-top-k, boxes in input pixels. About 0.3 M parameters; a 752x480 frame runs at
-more than 50 frames/s on 2 CPU cores.
+top-k, boxes in input pixels. 0.13 M parameters; a 752x480 frame runs at about
+70 frames/s on 2 CPU cores in PyTorch (``detector.infer``: channels-last, frozen graph)
+and about 90 with onnxruntime.
 """
 
 from __future__ import annotations
