@@ -88,8 +88,8 @@ class NeighbourMemory:
     """
 
     def __init__(self, hold: float, gate: float = 0.3, smoothing: float = 0.3,
-                 speed_std: float = 2.0, keep: float = 5.0, max_speed: float = np.inf) -> None:
-        self.hold, self.gate, self.smoothing, self.max_speed = hold, gate, smoothing, max_speed
+                 speed_std: float = 2.0, keep: float = 5.0) -> None:
+        self.hold, self.gate, self.smoothing = hold, gate, smoothing
         self.speed_std, self.keep = speed_std, keep
         self.known: dict[int, _Remembered] = {}
 
@@ -135,9 +135,7 @@ class NeighbourMemory:
         r = (r_pred / prior_var + float(np.linalg.norm(rel)) / var) / (1 / prior_var + 1 / var)
         world = own + unit * r
         if dt > 0:
-            v = (1 - self.smoothing) * m.v + self.smoothing * (world - m.p) / dt
-            speed = float(np.linalg.norm(v))
-            m.v = v * min(1.0, self.max_speed / max(speed, 1e-9))  # no faster than the vehicle can fly
+            m.v = (1 - self.smoothing) * m.v + self.smoothing * (world - m.p) / dt
         m.t_fix, m.p, m.range_var, m.t_seen, m.active = t, world, 1 / (1 / prior_var + 1 / var), t, active
         return world - own
 
@@ -190,10 +188,8 @@ class UvdarRenderSensing(UvdarModelSensing):
                                                     seed=int(rng.integers(1 << 30))) for cam in rig])
             params = DecoderParams(shared_targets=(self.book.active_target,))
             self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params) for cam in rig])
-        hold = sc_.spec.uvdar_hold
-        self.memory = [NeighbourMemory(hold, max_speed=sc_.spec.swarm.limits.v_max) for _ in range(n)]
-        self.predator_memory = [NeighbourMemory(hold, max_speed=sc_.spec.predator.limits.v_max)
-                                for _ in range(n)]
+        self.memory = [NeighbourMemory(sc_.spec.uvdar_hold) for _ in range(n)]
+        self.predator_memory = [NeighbourMemory(sc_.spec.uvdar_hold) for _ in range(n)]
         self.was_active = np.zeros(n, dtype=bool)
         self.t_rendered = -np.inf
         self.timing = {"render_s": 0.0, "decode_s": 0.0, "frames": 0}  # where the time goes

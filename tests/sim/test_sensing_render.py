@@ -62,13 +62,3 @@ def test_render_sensing_all_escaping_at_once_keeps_the_swarm_apart():
     assert m["t_e"] is not None
     assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
     assert m["min_dist_agents"] > 1.0
-
-
-def test_remembered_velocity_is_no_faster_than_the_vehicle():
-    """Ranges a decoder reads 0.1 s apart can jump by a metre; a neighbour predicted on such a
-    finite difference would fly off at 10 m/s. The memory caps it at the vehicle's top speed."""
-    memory = NeighbourMemory(hold=1.0, max_speed=2.0)
-    memory.observe(0, 0.0, OWN, np.array([3.0, 0.0, 0.0]), 0.3, False)
-    for k, r in enumerate([4.0, 3.0, 4.0, 3.0, 4.0], start=1):
-        memory.observe(0, 0.1 * k, OWN, np.array([r, 0.0, 0.0]), 0.3, False)
-        assert np.linalg.norm(memory.known[0].v) <= 2.0 + 1e-9
