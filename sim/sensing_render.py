@@ -251,14 +251,17 @@ class UvdarRenderSensing(UvdarModelSensing):
             return memory.observe(0, t, own, seen[0], seen[1], False)
         return memory.predicted(0, t, own) if 0 in memory.known else None
 
-    def _pseudo_id(self, instance: int, n: int) -> int:
-        """A neighbour id (>= n, never a MAV's) for an instance label of the active-mode code:
-        n + j for the markers the decoder followed from MAV j's own code, other labels
-        above 2n (even: another target's code, odd: a vehicle first seen with f_AM)."""
+    def _pseudo_id(self, instance: int, n: int) -> tuple[int | None, int]:
+        """The MAV (or None) and a neighbour id (>= n, never a MAV's) for an instance label of
+        the active-mode code: MAV j and n + j for the markers the decoder followed from j's own
+        code; other labels None and above 2n (even: another target's code, odd: a vehicle
+        first seen with f_AM)."""
         if instance >= 0:
             match = np.nonzero(self.identity == instance)[0]
-            return n + int(match[0]) if len(match) else 2 * n + 2 * instance
-        return 2 * n + 2 * (-instance) + 1
+            if len(match):
+                return int(match[0]), n + int(match[0])
+            return None, 2 * n + 2 * instance
+        return None, 2 * n + 2 * (-instance) + 1
 
     def perceive(self, state: WorldState, t: float) -> SwarmObservation:
         n = len(state.mavs.p)
@@ -296,8 +299,8 @@ class UvdarRenderSensing(UvdarModelSensing):
                 elif target == self.book.active_target:
                     # An escaping MAV shows no identity; the decoder still tells the MAVs that
                     # share the code apart (its instance labels), which key them here.
-                    out = self._pseudo_id(int(fused.instance[k]), n)
-                    seen.append((out - n if out < 2 * n else None, out, fused.position[k], range_std, True))
+                    key, out = self._pseudo_id(int(fused.instance[k]), n)
+                    seen.append((key, out, fused.position[k], range_std, True))
                 else:
                     match = np.nonzero(self.identity == target)[0]
                     if len(match) and match[0] != i:

@@ -189,17 +189,18 @@ class UvdarDecoder:
         tracks = self.tracker.update(frame, blobs)
         codes, _ = self.matcher.match([tr.bits for tr in tracks])
         shared = set(self.params.shared_targets)
-        live = {tr.id for tr in tracks}
-        self._origin = {k: v for k, v in self._origin.items() if k in live}
-        self._streak = {k: v for k, v in self._streak.items() if k in live}
-        self._label = {k: v for k, v in self._label.items() if k in live}
+        if shared:  # the instance bookkeeping, for live tracks only
+            live = {tr.id for tr in tracks}
+            self._origin = {k: v for k, v in self._origin.items() if k in live}
+            self._streak = {k: v for k, v in self._streak.items() if k in live}
+            self._label = {k: v for k, v in self._label.items() if k in live}
         by_target: dict[int, list[int]] = {}
         for i, (tr, c) in enumerate(zip(tracks, codes)):
             # A target's markers: identified tracks seen within the last few frames.
             if c >= 0 and frame - tr.last_seen <= self.params.tracker.max_missed:
                 target = int(c) // self.signals
                 by_target.setdefault(target, []).append(i)
-                if target not in shared:
+                if shared and target not in shared:
                     # Only a code read for a while names the marker's vehicle: a marker
                     # whose code is changing matches other codes for a frame or two.
                     last, run = self._streak.get(tr.id, (target, 0))
