@@ -182,6 +182,7 @@ def loss(out: Tensor, tgt: dict[str, Tensor], giou_weight: float = 0.0) -> tuple
 def _batch(sampler: CropSampler, rng: np.random.Generator, n: int) -> tuple[Tensor, dict[str, Tensor]]:
     imgs, boxes = zip(*(sampler.sample(rng) for _ in range(n)))
     x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255)
+    x = x.contiguous(memory_format=torch.channels_last)  # NHWC in memory, as the model
     return x, targets(list(boxes), sampler.crop)
 
 
@@ -228,6 +229,7 @@ def train(
         start = state["iteration"]
         earlier_s = float(state.get("seconds", earlier_s))
     history = []
+    model = model.to(memory_format=torch.channels_last)  # ~1.5x faster convolutions on CPU
     model.train()
     bar = tqdm(
         range(start, cfg.iterations),
@@ -268,7 +270,7 @@ def train(
             history = []
         if stopping:
             return ckpt
-    model.eval()
+    model = model.to(memory_format=torch.contiguous_format).eval()
     meta = {
         "train_config": {k: v for k, v in cfg.__dict__.items()},
         "data": str(data),

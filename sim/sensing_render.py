@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from controller.swarm import ACTIVE, Padded, SwarmObservation
@@ -31,6 +32,7 @@ from uvdar.markers import CodeBook, generate_codes, load_codes, load_layout
 Vec = NDArray[np.float64]
 FPS = 60.0
 MAX_RANGE_STD = 2.5  # m: a fused estimate with a longer range spread has a bearing only
+CHI2_GATE = {2: 9.21, 3: 11.34}  # 99 % quantiles of chi^2 with 2 and 3 degrees of freedom
 
 
 class History:
@@ -61,83 +63,174 @@ class History:
 
 @dataclass
 class _Remembered:
+    x: Vec  # (6,) world position and velocity
+    P: Vec  # (6, 6) their covariance
+    t: float  # s, time of x
     t_fix: float  # s, last estimate with a range
-    p: Vec  # world position then
-    v: Vec  # world velocity, from the ranged estimates
-    range_var: float  # m^2, of the range then
     t_seen: float  # s, last estimate of any kind
     active: bool
+
+
+def range_std(rel: Vec, cov: Vec) -> float:
+    """Standard deviation (m) of an estimate's range: of ``cov`` along the bearing of ``rel``."""
+    unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+    return float(np.sqrt(max(unit @ cov @ unit, 0.0)))
+
+
+def _constant_velocity(dt: float, accel_std: float) -> tuple[Vec, Vec]:
+    """Transition F and process noise Q over ``dt`` of a constant-velocity model driven by white
+    acceleration of spectral density ``accel_std``^2 (the continuous white-noise model)."""
+    eye = np.eye(3)
+    f = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])
+    q = accel_std**2 * np.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
+    return f, q
 
 
 class NeighbourMemory:
     """What one MAV keeps of the vehicles it sees between frames (beyond the thesis, whose
     controller sees only what the current frames show).
 
-    A vehicle decoded with a range (the spread of two or more spots) is remembered: its
-    position, and a velocity smoothed over the ranged estimates. Its predicted position
-    dead-reckons on that velocity for at most ``hold`` seconds (then stays put), with a range
-    variance growing by ``speed_std`` m/s. A new ranged estimate is fused with the prediction
-    along the measured bearing (inverse-variance weights on the ranges). An estimate without
-    a range (a single spot: the decoder's default range) keeps the measured bearing and takes
-    the predicted range; two MAVs closing head-on sit in each other's blind cones and see
-    single spots until they meet. A vehicle the decoder lost (blind seam, a hub in the way,
-    the dark frames of a code switch) is predicted on for ``hold`` seconds; a vehicle first
-    seen with the shared active-mode code is the remembered neighbour within ``gate`` rad of
-    its bearing, if any. Bearing-only sightings keep a vehicle for at most ``keep`` seconds
-    after its last range. ``hold`` 0: no memory.
+    Each remembered vehicle is a constant-velocity Kalman filter on its world position and
+    velocity (white acceleration of ``accel_std`` m/s^2). A vehicle decoded with a range (the
+    spread of two or more spots) updates it with the decoded position and its covariance; the
+    first such estimate starts the filter (velocity 0 +- ``speed_std`` m/s). An estimate without a
+    range (a single spot: the decoder's default range) is a bearing: it corrects the filter
+    across the line of sight only (the position's distance along the measured ray is the
+    filter's own), so a vehicle closing head-on in the rig's blind cones, seen as one spot until
+    the MAVs meet, keeps closing at the velocity estimated before. A vehicle the decoder lost
+    (blind seam, a hub in the way, the dark frames of a code switch) is predicted on for
+    ``hold`` seconds; a vehicle first seen with the shared active-mode code is the remembered
+    neighbour that fits it best within the filters' 99 % gates, if any. Bearing-only sightings keep a vehicle
+    for at most ``keep`` seconds after its last range. Positions handed to the controller lie
+    ``margin`` standard deviations of the range nearer than the estimate (at least ``floor``
+    m away): when the range is uncertain, the neighbour is taken as the near end of it.
+    ``hold`` 0: no memory.
     """
 
-    def __init__(self, hold: float, gate: float = 0.3, smoothing: float = 0.3,
-                 speed_std: float = 2.0, keep: float = 5.0) -> None:
-        self.hold, self.gate, self.smoothing = hold, gate, smoothing
-        self.speed_std, self.keep = speed_std, keep
+    def __init__(self, hold: float, v_max: float = np.inf, accel_std: float = 2.0, speed_std: float = 2.0,
+                 keep: float = 5.0, margin: float = 1.0, floor: float = 1.5) -> None:
+        self.hold, self.v_max, self.accel_std = hold, v_max, accel_std
+        self.speed_std, self.keep, self.margin, self.floor = speed_std, keep, margin, floor
         self.known: dict[int, _Remembered] = {}
 
     def forget(self, t: float) -> None:
+        """Drop the vehicles not seen for ``hold`` s or not ranged for ``keep`` s, and predict the
+        others to ``t``."""
         self.known = {k: m for k, m in self.known.items()
                       if t - m.t_seen <= self.hold and t - m.t_fix <= self.keep}
+        for m in self.known.values():
+            self._predict(m, t)
+
+    def _predict(self, m: _Remembered, t: float) -> None:
+        if t > m.t:
+            f, q = _constant_velocity(t - m.t, self.accel_std)
+            m.x, m.P, m.t = f @ m.x, f @ m.P @ f.T + q, t  # KF time update
 
     def predicted(self, key: int, t: float, own: Vec) -> Vec:
-        """Relative position of ``key`` predicted at ``t`` from ``own`` (world)."""
+        """Relative position of ``key`` at ``t`` from ``own`` (world), the filter's estimate."""
         m = self.known[key]
-        return m.p + m.v * min(t - m.t_fix, self.hold) - own
+        self._predict(m, t)
+        return m.x[:3] - own
 
-    def nearest(self, t: float, own: Vec, rel: Vec, exclude: set[int]) -> int | None:
-        """The remembered vehicle within ``gate`` rad of the bearing of ``rel``, if any."""
-        unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
-        best, best_angle = None, self.gate
-        for k in self.known:
-            if k in exclude:
-                continue
-            q = self.predicted(k, t, own)
-            angle = float(np.arccos(np.clip(unit @ q / max(float(np.linalg.norm(q)), 1e-9), -1.0, 1.0)))
-            if angle <= best_angle:
-                best, best_angle = k, angle
-        return best
+    def cautious(self, key: int, own: Vec) -> Vec:
+        """Relative position handed to the controller: ``margin`` range standard deviations
+        nearer than the estimate along its bearing, at least ``floor`` m (never farther than
+        the estimate)."""
+        m = self.known[key]
+        rel = m.x[:3] - own
+        r = float(np.linalg.norm(rel))
+        unit = rel / max(r, 1e-9)
+        sigma = float(np.sqrt(max(unit @ m.P[:3, :3] @ unit, 0.0)))
+        return unit * min(r, max(self.floor, r - self.margin * sigma))
 
-    def observe(self, key: int, t: float, own: Vec, rel: Vec, range_std: float, active: bool) -> Vec | None:
-        """Fuse an estimate of vehicle ``key``; returns its relative position, or None for a
-        bearing-only estimate of a vehicle not remembered (its range is unknown)."""
-        unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+    def _measurement(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec,
+                     bearing: bool) -> tuple[Vec, Vec, Vec]:
+        """Innovation ``y``, its model ``H`` and noise ``R`` of an estimate against ``m``: the
+        position (3 rows), or for a bearing the residual across the ray (2 rows, in a basis
+        orthogonal to it: the distance along the ray is unobserved)."""
+        if bearing:
+            unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+            e = np.linalg.svd(np.eye(3) - np.outer(unit, unit))[0][:, :2]
+            h = np.zeros((2, 6))
+            h[:, :3] = e.T
+            return -e.T @ (m.x[:3] - own), h, e.T @ cov @ e
+        return own + rel - m.x[:3], np.hstack([np.eye(3), np.zeros((3, 3))]), cov
+
+    def _distance(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec) -> float:
+        """Mahalanobis distance squared of an estimate from ``m``, over its gate (1: on it);
+        infinite for a bearing pointing away from ``m`` (the ray, not the line through it)."""
+        bearing = range_std(rel, cov) >= MAX_RANGE_STD
+        if bearing and rel @ (m.x[:3] - own) <= 0.0:
+            return np.inf
+        y, h, noise = self._measurement(m, own, rel, cov, bearing)
+        d2 = float(y @ np.linalg.solve(h @ m.P @ h.T + noise, y))
+        return d2 / CHI2_GATE[len(y)]
+
+    def associate(self, t: float, own: Vec, sightings: list[tuple[Vec, Vec]],
+                  exclude: set[int]) -> list[int | None]:
+        """The remembered vehicle (or None) of each unnamed sighting (relative position,
+        covariance): the assignment of least total Mahalanobis distance within the gates (a
+        vehicle first seen with the shared active-mode code), among the vehicles not in
+        ``exclude``."""
+        keys = [k for k in self.known if k not in exclude]
+        if not keys or not sightings:
+            return [None] * len(sightings)
+        for k in keys:
+            self._predict(self.known[k], t)
+        cost = np.array([[self._distance(self.known[k], own, rel, cov) for k in keys]
+                         for rel, cov in sightings])
+        rows, cols = linear_sum_assignment(np.minimum(cost, 1e6))
+        out: list[int | None] = [None] * len(sightings)
+        for r, c in zip(rows, cols):
+            if cost[r, c] <= 1.0:
+                out[r] = keys[c]
+        return out
+
+    def observe(self, key: int, t: float, own: Vec, rel: Vec, cov: Vec, active: bool) -> Vec | None:
+        """Fuse an estimate (relative position ``rel``, covariance ``cov``) of vehicle ``key``;
+        returns its relative position for the controller, or None for a bearing-only estimate
+        of a vehicle not remembered (its range is unknown). A range outside the gate of a vehicle
+        ranged within ``hold`` s counts as a bearing only (a wrong pairing of spots); one of a
+        vehicle ranged longer ago restarts its filter. A bearing pointing away from the
+        prediction drops the vehicle (None)."""
+        bearing = range_std(rel, cov) >= MAX_RANGE_STD
         m = self.known.get(key)
-        if range_std >= MAX_RANGE_STD:  # a bearing: the remembered range along it
-            if m is None:
-                return None
-            m.t_seen, m.active = t, active
-            return unit * float(np.linalg.norm(self.predicted(key, t, own)))
+        if m is not None:
+            self._predict(m, t)
+            if not bearing and self._distance(m, own, rel, cov) > 1.0:
+                if t - m.t_fix > self.hold:
+                    m = None
+                else:
+                    bearing = True
+            if bearing and m is not None and rel @ (m.x[:3] - own) <= 0.0:
+                # Seen on the other side of the prediction: the vehicle passed by (or through)
+                # the predicted point; it starts again at the near end of the ray, ``floor``.
+                unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+                m.x = np.concatenate([own + self.floor * unit, np.zeros(3)])
+                m.P = np.zeros((6, 6))
+                m.P[:3, :3], m.P[3:, 3:] = cov, self.speed_std**2 * np.eye(3)
+                m.t_seen, m.active = t, active
+                return self.cautious(key, own)
         if m is None:
-            self.known[key] = _Remembered(t, own + rel, np.zeros(3), range_std**2, t, active)
-            return rel
-        dt = t - m.t_fix
-        prior_var = m.range_var + (self.speed_std * min(dt, self.hold)) ** 2
-        r_pred = float(np.linalg.norm(self.predicted(key, t, own)))
-        var = range_std**2
-        r = (r_pred / prior_var + float(np.linalg.norm(rel)) / var) / (1 / prior_var + 1 / var)
-        world = own + unit * r
-        if dt > 0:
-            m.v = (1 - self.smoothing) * m.v + self.smoothing * (world - m.p) / dt
-        m.t_fix, m.p, m.range_var, m.t_seen, m.active = t, world, 1 / (1 / prior_var + 1 / var), t, active
-        return world - own
+            if bearing:
+                return None
+            p = np.zeros((6, 6))
+            p[:3, :3], p[3:, 3:] = cov, self.speed_std**2 * np.eye(3)
+            self.known[key] = _Remembered(np.concatenate([own + rel, np.zeros(3)]), p, t, t, t, active)
+            return self.cautious(key, own)
+        y, h, noise = self._measurement(m, own, rel, cov, bearing)
+        s = h @ m.P @ h.T + noise
+        gain = np.linalg.solve(s, h @ m.P).T  # K = P H^T S^-1 (S symmetric)
+        m.x = m.x + gain @ y  # KF measurement update
+        m.P = (np.eye(6) - gain @ h) @ m.P
+        m.P = (m.P + m.P.T) / 2
+        speed = float(np.linalg.norm(m.x[3:]))
+        if speed > self.v_max:  # a vehicle no faster than its top speed (state constraint)
+            m.x[3:] *= self.v_max / speed
+        m.t_seen, m.active = t, active
+        if not bearing:
+            m.t_fix = t
+        return self.cautious(key, own)
 
 
 @dataclass(frozen=True)
@@ -188,8 +281,9 @@ class UvdarRenderSensing(UvdarModelSensing):
                                                     seed=int(rng.integers(1 << 30))) for cam in rig])
             params = DecoderParams(shared_targets=(self.book.active_target,))
             self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params) for cam in rig])
-        self.memory = [NeighbourMemory(sc_.spec.uvdar_hold) for _ in range(n)]
-        self.predator_memory = [NeighbourMemory(sc_.spec.uvdar_hold) for _ in range(n)]
+        hold = sc_.spec.uvdar_hold
+        self.memory = [NeighbourMemory(hold, sc_.spec.swarm.limits.v_max) for _ in range(n)]
+        self.predator_memory = [NeighbourMemory(hold, sc_.spec.predator.limits.v_max) for _ in range(n)]
         self.was_active = np.zeros(n, dtype=bool)
         self.t_rendered = -np.inf
         self.timing = {"render_s": 0.0, "decode_s": 0.0, "frames": 0}  # where the time goes
@@ -212,44 +306,48 @@ class UvdarRenderSensing(UvdarModelSensing):
                     scene.set_active_window(k, -np.inf, -np.inf)
         self.was_active = active
 
-    def _remembered(self, i: int, t: float, own: Vec, seen: list[tuple[int | None, int, Vec, float, bool]],
+    def _remembered(self, i: int, t: float, own: Vec, seen: list[tuple[int | None, int, Vec, Vec, bool]],
                     n: int) -> list[tuple[int, Vec, bool]]:
         """Rows (id, relative position, active code) of observer ``i`` from its decoded
-        neighbours ``seen`` (MAV index or None, id, position, range std, active code) and its
+        neighbours ``seen`` (MAV index or None, id, position, covariance, active code) and its
         ``NeighbourMemory``; without memory (``uvdar_hold`` 0) the decoded estimates as they are."""
         memory = self.memory[i]
         if memory.hold <= 0:
             return [(out, rel, active) for _, out, rel, _, active in seen]
         memory.forget(t)
         taken = {key for key, *_ in seen if key is not None}
+        unnamed = [k for k, (key, *_) in enumerate(seen) if key is None]
+        # An unnamed escaping vehicle: the remembered one that fits it.
+        sightings = [(seen[k][2], seen[k][3]) for k in unnamed]
+        matched = dict(zip(unnamed, memory.associate(t, own, sightings, taken)))
         rows = []
-        for key, out, rel, range_std, active in seen:
-            if key is None:  # an unnamed escaping vehicle: the remembered one on its bearing
-                key = memory.nearest(t, own, rel, taken)
+        for k, (key, out, rel, cov, active) in enumerate(seen):
+            if key is None:
+                key = matched[k]
                 if key is None:
                     rows.append((out, rel, active))
                     continue
                 out = n + key
                 taken.add(key)
-            fused = memory.observe(key, t, own, rel, range_std, active)
+            fused = memory.observe(key, t, own, rel, cov, active)
             rows.append((out, rel if fused is None else fused, active))
         for key, m in memory.known.items():
             if key not in taken:  # lost: predicted on
-                rows.append((n + key if m.active else key, memory.predicted(key, t, own), m.active))
+                rows.append((n + key if m.active else key, memory.cautious(key, own), m.active))
         return rows
 
-    def _predator(self, i: int, t: float, own: Vec, seen: tuple[Vec, float] | None) -> Vec | None:
-        """Where observer ``i`` places the predator from its decoded code (position, range
-        std), or None. A predator seen as one LED spot has no range: without memory it cannot
+    def _predator(self, i: int, t: float, own: Vec, seen: tuple[Vec, Vec] | None) -> Vec | None:
+        """Where observer ``i`` places the predator from its decoded code (position,
+        covariance), or None. A predator seen as one LED spot has no range: without memory it cannot
         be placed within d_E1, so it does not count as detected; with memory its range is
         the remembered one, and a predator lost for less than ``uvdar_hold`` is predicted on."""
         memory = self.predator_memory[i]
         if memory.hold <= 0:
-            return seen[0] if seen is not None and seen[1] < MAX_RANGE_STD else None
+            return seen[0] if seen is not None and range_std(*seen) < MAX_RANGE_STD else None
         memory.forget(t)
         if seen is not None:
             return memory.observe(0, t, own, seen[0], seen[1], False)
-        return memory.predicted(0, t, own) if 0 in memory.known else None
+        return memory.cautious(0, own) if 0 in memory.known else None
 
     def _pseudo_id(self, instance: int, n: int) -> tuple[int | None, int]:
         """The MAV (or None) and a neighbour id (>= n, never a MAV's) for an instance label of
@@ -287,25 +385,23 @@ class UvdarRenderSensing(UvdarModelSensing):
                 self.timing["frames"] += len(frames)
                 if est is not None:
                     latest[cam.name] = est
-            seen: list[tuple[int | None, int, Vec, float, bool]] = []
-            predator: tuple[Vec, float] | None = None
+            seen: list[tuple[int | None, int, Vec, Vec, bool]] = []
+            predator: tuple[Vec, Vec] | None = None
             fused = fuse_rig(latest, self.rig) if latest else None
             for k in range(len(fused) if fused is not None else 0):
-                target = int(fused.target[k])
-                b = fused.position[k] / max(np.linalg.norm(fused.position[k]), 1e-9)
-                range_std = float(np.sqrt(b @ fused.covariance[k] @ b))
+                target, cov = int(fused.target[k]), fused.covariance[k]
                 if target == self.book.predator_target:
-                    predator = (fused.position[k], range_std)
+                    predator = (fused.position[k], cov)
                 elif target == self.book.active_target:
                     # An escaping MAV shows no identity; the decoder still tells the MAVs that
                     # share the code apart (its instance labels), which key them here.
                     key, out = self._pseudo_id(int(fused.instance[k]), n)
-                    seen.append((key, out, fused.position[k], range_std, True))
+                    seen.append((key, out, fused.position[k], cov, True))
                 else:
                     match = np.nonzero(self.identity == target)[0]
                     if len(match) and match[0] != i:
                         j = int(match[0])
-                        seen.append((j, j, fused.position[k], range_std, False))
+                        seen.append((j, j, fused.position[k], cov, False))
             rows[i] = self._remembered(i, t, own[i], seen, n)
             rel_pred = self._predator(i, t, own[i], predator)
             if rel_pred is not None:
