@@ -93,18 +93,19 @@ class NeighbourMemory:
     Each remembered vehicle is a constant-velocity Kalman filter on its world position and
     velocity (white acceleration of ``accel_std`` m/s^2). A vehicle decoded with a range (the
     spread of two or more spots) updates it with the decoded position and its covariance; the
-    first such estimate starts the filter (velocity 0 +- ``speed_std`` m/s). An estimate without a
-    range (a single spot: the decoder's default range) is a bearing: it corrects the filter
+    first such estimate starts the filter (velocity 0 +- ``speed_std`` m/s). An estimate without
+    a range (a single spot: the decoder's default range) is a bearing: it corrects the filter
     across the line of sight only (the position's distance along the measured ray is the
     filter's own), so a vehicle closing head-on in the rig's blind cones, seen as one spot until
     the MAVs meet, keeps closing at the velocity estimated before. A vehicle the decoder lost
     (blind seam, a hub in the way, the dark frames of a code switch) is predicted on for
     ``hold`` seconds; a vehicle first seen with the shared active-mode code is the remembered
-    neighbour that fits it best within the filters' 99 % gates, if any. Bearing-only sightings keep a vehicle
-    for at most ``keep`` seconds after its last range. Positions handed to the controller lie
-    ``margin`` standard deviations of the range nearer than the estimate (at least ``floor``
-    m away): when the range is uncertain, the neighbour is taken as the near end of it.
-    ``hold`` 0: no memory.
+    neighbour that fits it best within the filters' 99 % gates, if any. Bearing-only sightings
+    keep a vehicle for at most ``keep`` seconds after its last range. Velocities stay within
+    ``v_max``, the vehicles' top speed. Positions handed to the controller lie ``margin``
+    standard deviations of the range nearer than the estimate (at least ``floor`` m away):
+    when the range is uncertain, the neighbour is taken as the near end of it. ``hold`` 0: no
+    memory.
     """
 
     def __init__(self, hold: float, v_max: float = np.inf, accel_std: float = 2.0, speed_std: float = 2.0,
@@ -192,7 +193,7 @@ class NeighbourMemory:
         of a vehicle not remembered (its range is unknown). A range outside the gate of a vehicle
         ranged within ``hold`` s counts as a bearing only (a wrong pairing of spots); one of a
         vehicle ranged longer ago restarts its filter. A bearing pointing away from the
-        prediction drops the vehicle (None)."""
+        prediction (the vehicle passed the observer) restarts it ``floor`` m along the ray."""
         bearing = range_std(rel, cov) >= MAX_RANGE_STD
         m = self.known.get(key)
         if m is not None:
@@ -283,7 +284,10 @@ class UvdarRenderSensing(UvdarModelSensing):
             self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params) for cam in rig])
         hold = sc_.spec.uvdar_hold
         self.memory = [NeighbourMemory(hold, sc_.spec.swarm.limits.v_max) for _ in range(n)]
-        self.predator_memory = [NeighbourMemory(hold, sc_.spec.predator.limits.v_max) for _ in range(n)]
+        # The predator as estimated (margin 0): Active mode starts when the estimate is within
+        # d_E1 (4.4.1), not a standard deviation before.
+        self.predator_memory = [NeighbourMemory(hold, sc_.spec.predator.limits.v_max, margin=0.0)
+                                for _ in range(n)]
         self.was_active = np.zeros(n, dtype=bool)
         self.t_rendered = -np.inf
         self.timing = {"render_s": 0.0, "decode_s": 0.0, "frames": 0}  # where the time goes

@@ -9,46 +9,121 @@ import yaml
 from sim.engine import Simulation
 from sim.metrics import compute
 from sim.scenario import BUILTIN_DIR, parse
-from sim.sensing_render import MAX_RANGE_STD, NeighbourMemory
+from sim.sensing_render import MAX_RANGE_STD, NeighbourMemory, range_std
 
 OWN = np.zeros(3)
+
+
+def _cov(rel, range_std, bearing_std=0.01):
+    """A decoded estimate's covariance: ``range_std`` along ``rel``, ``bearing_std`` rad across."""
+    rel = np.asarray(rel, float)
+    r = np.linalg.norm(rel)
+    u = rel / r
+    across = (bearing_std * r) ** 2
+    return across * (np.eye(3) - np.outer(u, u)) + range_std**2 * np.outer(u, u)
+
+
+def _single_spot(rel):
+    """What the decoder gives for one LED spot: its bearing at the default 8 m, 6 m spread."""
+    rel = 8.0 * np.asarray(rel, float) / np.linalg.norm(rel)
+    return rel, _cov(rel, 6.0)
 
 
 def test_a_single_spot_takes_the_remembered_range():
     memory = NeighbourMemory(hold=1.0)
     for k in range(5):  # a neighbour 4 m ahead, ranged, moving +y at 1 m/s
-        rel = memory.observe(2, 0.1 * k, OWN, np.array([4.0, 0.1 * k, 0.0]), 0.3, False)
-        np.testing.assert_allclose(rel, [4.0, 0.1 * k, 0.0], atol=0.05)
-    # Then one spot only: the decoder's default 8 m along the right bearing, 6 m spread.
-    rel = memory.observe(2, 0.5, OWN, 8.0 * np.array([4.0, 0.5, 0.0]) / np.hypot(4.0, 0.5), 6.0, False)
-    assert np.linalg.norm(rel) == pytest.approx(np.hypot(4.0, 0.5), abs=0.2)
+        rel = np.array([4.0, 0.1 * k, 0.0])
+        out = memory.observe(2, 0.1 * k, OWN, rel, _cov(rel, 0.3), False)
+        assert np.linalg.norm(out) <= np.linalg.norm(rel) + 1e-9  # never farther than measured
+    memory.observe(2, 0.5, OWN, *_single_spot([4.0, 0.5, 0.0]), False)
+    assert np.linalg.norm(memory.predicted(2, 0.5, OWN)) == pytest.approx(np.hypot(4.0, 0.5), abs=0.3)
     assert memory.known[2].t_fix == pytest.approx(0.4)  # a bearing does not renew the range
 
 
 def test_a_bearing_without_memory_has_no_position():
     memory = NeighbourMemory(hold=1.0)
-    assert memory.observe(1, 0.0, OWN, np.array([8.0, 0.0, 0.0]), MAX_RANGE_STD + 1.0, False) is None
+    assert memory.observe(1, 0.0, OWN, *_single_spot([8.0, 0.0, 0.0]), False) is None
     assert 1 not in memory.known
+    rel = np.array([8.0, 0.0, 0.0])
+    assert range_std(rel, _cov(rel, MAX_RANGE_STD + 1.0)) > MAX_RANGE_STD
+
+
+def test_a_head_on_neighbour_seen_as_one_spot_keeps_closing():
+    """Two MAVs closing head-on at 2 m/s: ranged from 8 m to 5 m, then one spot on the same
+    bearing for 1.5 s. The filter's range keeps falling (the memory it replaces let it grow, the
+    norm of a prediction left behind the observer), and what the controller gets is nearer still."""
+    memory = NeighbourMemory(hold=1.0, v_max=2.0)
+    t = 0.0
+    for k in range(16):
+        t = 0.1 * k
+        rel = np.array([8.0 - 2.0 * t, 0.0, 0.0])
+        memory.observe(3, t, OWN, rel, _cov(rel, 0.1 * rel[0]), False)
+    ranges = []
+    for k in range(1, 16):
+        tk = t + 0.1 * k
+        out = memory.observe(3, tk, OWN, *_single_spot([1.0, 0.0, 0.0]), False)
+        est = np.linalg.norm(memory.predicted(3, tk, OWN))
+        ranges.append((est, np.linalg.norm(out), 5.0 - 2.0 * 0.1 * k))
+    est, handed, true = np.array(ranges).T
+    assert np.all(np.diff(est) < 0)
+    np.testing.assert_allclose(est, true, atol=0.6)
+    assert np.all(handed <= est + 1e-9) and np.all(handed >= memory.floor - 1e-9)
 
 
 def test_lost_neighbours_are_predicted_for_hold_seconds_then_forgotten():
     memory = NeighbourMemory(hold=1.0)
-    memory.observe(0, 0.0, OWN, np.array([3.0, 0.0, 0.0]), 0.2, False)
-    memory.observe(0, 0.1, OWN, np.array([3.0, 0.1, 0.0]), 0.2, False)
-    memory.forget(0.8)
-    ahead = memory.predicted(0, 0.8, OWN)
-    assert ahead[1] > 0.1  # moved on along +y with the smoothed velocity
-    memory.forget(1.2)
+    for k in range(5):
+        rel = np.array([3.0, 0.1 * k, 0.0])
+        memory.observe(0, 0.1 * k, OWN, rel, _cov(rel, 0.2), False)
+    memory.forget(1.0)
+    assert memory.predicted(0, 1.0, OWN)[1] > 0.6  # moved on along +y at its estimated velocity
+    memory.forget(1.5)
     assert memory.known == {}
 
 
-def test_an_unnamed_escaping_vehicle_is_the_remembered_one_on_its_bearing():
-    memory = NeighbourMemory(hold=1.0, gate=0.3)
-    memory.observe(0, 0.0, OWN, np.array([0.0, 5.0, 0.0]), 0.3, False)
-    memory.observe(1, 0.0, OWN, np.array([5.0, 0.0, 0.0]), 0.3, False)
-    assert memory.nearest(0.2, OWN, np.array([0.3, 6.0, 0.0]), exclude=set()) == 0
-    assert memory.nearest(0.2, OWN, np.array([0.3, 6.0, 0.0]), exclude={0}) is None
-    assert memory.nearest(0.2, OWN, np.array([-5.0, -5.0, 0.0]), exclude=set()) is None
+def test_a_range_outside_the_gate_counts_as_a_bearing():
+    """A wrong pairing of spots (a range twice the true one) right after a good fix moves the
+    estimate across the ray only; the same range after ``hold`` s without one is taken."""
+    memory = NeighbourMemory(hold=1.0)
+    rel = np.array([5.0, 0.0, 0.0])
+    memory.observe(1, 0.0, OWN, rel, _cov(rel, 0.3), False)
+    memory.observe(1, 0.1, OWN, 2 * rel, _cov(2 * rel, 0.5), False)
+    assert np.linalg.norm(memory.predicted(1, 0.1, OWN)) == pytest.approx(5.0, abs=0.2)
+    assert memory.known[1].t_fix == 0.0
+    memory.observe(1, 0.9, OWN, *_single_spot(rel), False)  # seen, not ranged
+    memory.observe(1, 1.2, OWN, 2 * rel, _cov(2 * rel, 0.5), False)
+    assert np.linalg.norm(memory.predicted(1, 1.2, OWN)) == pytest.approx(10.0, abs=0.5)
+    assert memory.known[1].t_fix == 1.2
+
+
+def test_a_bearing_on_the_far_side_of_the_prediction_puts_the_vehicle_near():
+    memory = NeighbourMemory(hold=1.0)
+    rel = np.array([3.0, 0.0, 0.0])
+    memory.observe(1, 0.0, OWN, rel, _cov(rel, 0.2), False)
+    out = memory.observe(1, 0.1, OWN, *_single_spot([-1.0, 0.0, 0.0]), False)
+    assert out[0] < 0 and np.linalg.norm(out) == pytest.approx(memory.floor)
+
+
+def test_velocities_stay_within_the_top_speed():
+    memory = NeighbourMemory(hold=1.0, v_max=2.0)
+    for k in range(6):  # ranges that would mean 10 m/s
+        rel = np.array([3.0 + 1.0 * k, 0.0, 0.0])
+        memory.observe(0, 0.1 * k, OWN, rel, _cov(rel, 1.0), False)
+    assert np.linalg.norm(memory.known[0].x[3:]) <= 2.0 + 1e-9
+
+
+def test_an_unnamed_escaping_vehicle_is_the_remembered_one_that_fits():
+    memory = NeighbourMemory(hold=1.0)
+    for key, rel in ((0, np.array([0.0, 5.0, 0.0])), (1, np.array([5.0, 0.0, 0.0]))):
+        memory.observe(key, 0.0, OWN, rel, _cov(rel, 0.3), False)
+    near_0 = np.array([0.3, 5.2, 0.0])
+    near_1 = np.array([5.1, -0.2, 0.0])
+    sightings = [(near_1, _cov(near_1, 0.3)), (near_0, _cov(near_0, 0.3))]
+    assert memory.associate(0.2, OWN, sightings, exclude=set()) == [1, 0]
+    assert memory.associate(0.2, OWN, sightings, exclude={0}) == [1, None]
+    away = np.array([-5.0, -5.0, 0.0])
+    assert memory.associate(0.2, OWN, [(away, _cov(away, 0.3))], exclude=set()) == [None]
+    assert memory.associate(0.2, OWN, [_single_spot([0.05, 1.0, 0.0])], exclude=set()) == [0]
 
 
 @pytest.mark.slow
