@@ -209,8 +209,11 @@ def test_render_sensing_closes_the_loop_through_the_uvdar_pipeline():
 
 def test_render_sensing_beyond_the_manchester_set_identifies_high_ids():
     # 28 MAVs: more than the 26 identities of the real code set, so generated 20-bit codes.
+    # Without the neighbour tracks (uvdar_hold 0): the decoded estimates themselves, not the
+    # tracks' cautious positions (a standard deviation nearer), are what is located here.
     sc = parse({
         "name": "render-28", "duration": 0.6, "params": "gazebo-4-uvdar", "sensing": "render",
+        "uvdar_hold": 0.0,
         "swarm": {"count": 28, "formation": "grid", "spacing": 4.0, "centre": [0.0, 0.0, 5.0],
                   "formation_yaw": 22.5},
         "predator": {"start": [60.0, 22.5, 5.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 1.0}}},
