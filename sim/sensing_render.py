@@ -342,9 +342,9 @@ class UvdarRenderSensing(UvdarModelSensing):
 
     def _predator(self, i: int, t: float, own: Vec, seen: tuple[Vec, Vec] | None) -> Vec | None:
         """Where observer ``i`` places the predator from its decoded code (position,
-        covariance), or None. A predator seen as one LED spot has no range: without memory it cannot
-        be placed within d_E1, so it does not count as detected; with memory its range is
-        the remembered one, and a predator lost for less than ``uvdar_hold`` is predicted on."""
+        covariance), or None. A predator seen as one LED spot has no range: without memory it
+        cannot be placed within d_E1, so it does not count as detected; with memory its range is
+        its track's, and a predator lost for less than ``uvdar_hold`` is predicted on."""
         memory = self.predator_memory[i]
         if memory.hold <= 0:
             return seen[0] if seen is not None and range_std(*seen) < MAX_RANGE_STD else None
