@@ -71,9 +71,13 @@ class _Remembered:
     active: bool
 
 
+def _unit(v: Vec) -> Vec:
+    return v / max(float(np.linalg.norm(v)), 1e-9)
+
+
 def range_std(rel: Vec, cov: Vec) -> float:
     """Standard deviation (m) of an estimate's range: of ``cov`` along the bearing of ``rel``."""
-    unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+    unit = _unit(rel)
     return float(np.sqrt(max(unit @ cov @ unit, 0.0)))
 
 
@@ -140,9 +144,19 @@ class NeighbourMemory:
         m = self.known[key]
         rel = m.x[:3] - own
         r = float(np.linalg.norm(rel))
-        unit = rel / max(r, 1e-9)
-        sigma = float(np.sqrt(max(unit @ m.P[:3, :3] @ unit, 0.0)))
-        return unit * min(r, max(self.floor, r - self.margin * sigma))
+        return _unit(rel) * min(r, max(self.floor, r - self.margin * range_std(rel, m.P[:3, :3])))
+
+    def _start(self, position: Vec, cov: Vec) -> tuple[Vec, Vec]:
+        """State and covariance of a filter started at ``position`` (covariance ``cov``), at rest
+        +- ``speed_std`` m/s."""
+        p = np.zeros((6, 6))
+        p[:3, :3], p[3:, 3:] = cov, self.speed_std**2 * np.eye(3)
+        return np.concatenate([position, np.zeros(3)]), p
+
+    @staticmethod
+    def _behind(m: _Remembered, own: Vec, rel: Vec) -> bool:
+        """Whether the bearing of ``rel`` points away from ``m`` (the ray, not the line)."""
+        return bool(rel @ (m.x[:3] - own) <= 0.0)
 
     def _measurement(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec,
                      bearing: bool) -> tuple[Vec, Vec, Vec]:
@@ -150,18 +164,17 @@ class NeighbourMemory:
         position (3 rows), or for a bearing the residual across the ray (2 rows, in a basis
         orthogonal to it: the distance along the ray is unobserved)."""
         if bearing:
-            unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
+            unit = _unit(rel)
             e = np.linalg.svd(np.eye(3) - np.outer(unit, unit))[0][:, :2]
             h = np.zeros((2, 6))
             h[:, :3] = e.T
             return -e.T @ (m.x[:3] - own), h, e.T @ cov @ e
         return own + rel - m.x[:3], np.hstack([np.eye(3), np.zeros((3, 3))]), cov
 
-    def _distance(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec) -> float:
+    def _distance(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec, bearing: bool) -> float:
         """Mahalanobis distance squared of an estimate from ``m``, over its gate (1: on it);
-        infinite for a bearing pointing away from ``m`` (the ray, not the line through it)."""
-        bearing = range_std(rel, cov) >= MAX_RANGE_STD
-        if bearing and rel @ (m.x[:3] - own) <= 0.0:
+        infinite for a bearing pointing away from ``m``."""
+        if bearing and self._behind(m, own, rel):
             return np.inf
         y, h, noise = self._measurement(m, own, rel, cov, bearing)
         d2 = float(y @ np.linalg.solve(h @ m.P @ h.T + noise, y))
@@ -178,8 +191,9 @@ class NeighbourMemory:
             return [None] * len(sightings)
         for k in keys:
             self._predict(self.known[k], t)
-        cost = np.array([[self._distance(self.known[k], own, rel, cov) for k in keys]
-                         for rel, cov in sightings])
+        bearing = [range_std(rel, cov) >= MAX_RANGE_STD for rel, cov in sightings]
+        cost = np.array([[self._distance(self.known[k], own, rel, cov, b) for k in keys]
+                         for (rel, cov), b in zip(sightings, bearing)])
         rows, cols = linear_sum_assignment(np.minimum(cost, 1e6))
         out: list[int | None] = [None] * len(sightings)
         for r, c in zip(rows, cols):
@@ -198,26 +212,21 @@ class NeighbourMemory:
         m = self.known.get(key)
         if m is not None:
             self._predict(m, t)
-            if not bearing and self._distance(m, own, rel, cov) > 1.0:
+            if not bearing and self._distance(m, own, rel, cov, bearing) > 1.0:
                 if t - m.t_fix > self.hold:
                     m = None
                 else:
                     bearing = True
-            if bearing and m is not None and rel @ (m.x[:3] - own) <= 0.0:
+            if bearing and m is not None and self._behind(m, own, rel):
                 # Seen on the other side of the prediction: the vehicle passed by (or through)
                 # the predicted point; it starts again at the near end of the ray, ``floor``.
-                unit = rel / max(float(np.linalg.norm(rel)), 1e-9)
-                m.x = np.concatenate([own + self.floor * unit, np.zeros(3)])
-                m.P = np.zeros((6, 6))
-                m.P[:3, :3], m.P[3:, 3:] = cov, self.speed_std**2 * np.eye(3)
+                m.x, m.P = self._start(own + self.floor * _unit(rel), cov)
                 m.t_seen, m.active = t, active
                 return self.cautious(key, own)
         if m is None:
             if bearing:
                 return None
-            p = np.zeros((6, 6))
-            p[:3, :3], p[3:, 3:] = cov, self.speed_std**2 * np.eye(3)
-            self.known[key] = _Remembered(np.concatenate([own + rel, np.zeros(3)]), p, t, t, t, active)
+            self.known[key] = _Remembered(*self._start(own + rel, cov), t, t, t, active)
             return self.cautious(key, own)
         y, h, noise = self._measurement(m, own, rel, cov, bearing)
         s = h @ m.P @ h.T + noise
