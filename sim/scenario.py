@@ -154,6 +154,9 @@ class SimScenarioSpec(Strict):
     # --sensing render: s a MAV predicts a neighbour its decoder lost, or one seen as a single
     # spot (sim.sensing_render.NeighbourMemory); 0: only what the current frames show (thesis)
     uvdar_hold: NonNegativeFloat = 1.0
+    # --sensing render: a spot's brightness bounds its range (uvdar.pose.Photometry, calibrated
+    # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis)
+    uvdar_photometry: bool = True
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5

@@ -12,6 +12,7 @@ code while its escape mode is Active.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -25,9 +26,11 @@ from sim.engine import WorldState, make_world
 from sim.sensing_model import UvdarModelSensing
 from synth_data import scene as sc
 from synth_data.analytic import AnalyticRenderer, SensorParams
+from synth_data.photometry import calibrate_photometry
 from uvdar.camera import default_rig
 from uvdar.decode import DecoderParams, UvdarDecoder, fuse_rig
 from uvdar.markers import CodeBook, generate_codes, load_codes, load_layout
+from uvdar.pose import Photometry
 
 Vec = NDArray[np.float64]
 FPS = 60.0
@@ -106,10 +109,13 @@ class NeighbourMemory:
     ``hold`` seconds; a vehicle first seen with the shared active-mode code is the remembered
     neighbour that fits it best within the filters' 99 % gates, if any. Bearing-only sightings
     keep a vehicle for at most ``keep`` seconds after its last range. Velocities stay within
-    ``v_max``, the vehicles' top speed. Positions handed to the controller lie ``margin``
-    standard deviations of the range nearer than the estimate (at least ``floor`` m away):
-    when the range is uncertain, the neighbour is taken as the near end of it. ``hold`` 0: no
-    memory.
+    ``v_max``, the vehicles' top speed. A spot's brightness bounds the range from above
+    (``uvdar.pose.Photometry``): a vehicle seen as one spot only starts at its bound (range
+    standard deviation half of it), and a filter beyond the bound is projected back onto it
+    (estimate projection for an inequality constraint). Positions handed to the controller
+    lie ``margin`` standard deviations of the range nearer than the estimate (at least
+    ``floor`` m away): when the range is uncertain, the neighbour is taken as the near end of
+    it. ``hold`` 0: no memory.
     """
 
     def __init__(self, hold: float, v_max: float = np.inf, accel_std: float = 2.0, speed_std: float = 2.0,
@@ -145,6 +151,16 @@ class NeighbourMemory:
         rel = m.x[:3] - own
         r = float(np.linalg.norm(rel))
         return _unit(rel) * min(r, max(self.floor, r - self.margin * range_std(rel, m.P[:3, :3])))
+
+    def at_bound(self, rel: Vec, cov: Vec, range_max: float) -> tuple[Vec, Vec]:
+        """A bearing ``rel`` (covariance ``cov``) placed at the range bound ``range_max``: its
+        position there, and a covariance of standard deviation ``range_max``/2 along the ray and
+        the bearing's spread across it at that range."""
+        unit = _unit(rel)
+        across = np.eye(3) - np.outer(unit, unit)
+        scale = range_max / max(float(np.linalg.norm(rel)), 1e-9)
+        along = (range_max / 2) ** 2 * np.outer(unit, unit)
+        return unit * range_max, scale**2 * across @ cov @ across + along
 
     def _start(self, position: Vec, cov: Vec) -> tuple[Vec, Vec]:
         """State and covariance of a filter started at ``position`` (covariance ``cov``), at rest
@@ -201,13 +217,15 @@ class NeighbourMemory:
                 out[r] = keys[c]
         return out
 
-    def observe(self, key: int, t: float, own: Vec, rel: Vec, cov: Vec, active: bool) -> Vec | None:
-        """Fuse an estimate (relative position ``rel``, covariance ``cov``) of vehicle ``key``;
-        returns its relative position for the controller, or None for a bearing-only estimate
-        of a vehicle not remembered (its range is unknown). A range outside the gate of a vehicle
-        ranged within ``hold`` s counts as a bearing only (a wrong pairing of spots); one of a
-        vehicle ranged longer ago restarts its filter. A bearing pointing away from the
-        prediction (the vehicle passed the observer) restarts it ``floor`` m along the ray."""
+    def observe(self, key: int, t: float, own: Vec, rel: Vec, cov: Vec, active: bool,
+                range_max: float = np.inf) -> Vec | None:
+        """Fuse an estimate (relative position ``rel``, covariance ``cov``, range at most
+        ``range_max``) of vehicle ``key``; returns its relative position for the controller, or
+        None for a bearing-only estimate of a vehicle not remembered and without a bound (its
+        range is unknown). A range outside the gate of a vehicle ranged within ``hold`` s counts
+        as a bearing only (a wrong pairing of spots); one of a vehicle ranged longer ago restarts
+        its filter. A bearing pointing away from the prediction (the vehicle passed the
+        observer) restarts it ``floor`` m along the ray."""
         bearing = range_std(rel, cov) >= MAX_RANGE_STD
         m = self.known.get(key)
         if m is not None:
@@ -225,7 +243,9 @@ class NeighbourMemory:
                 return self.cautious(key, own)
         if m is None:
             if bearing:
-                return None
+                if not np.isfinite(range_max):
+                    return None
+                rel, cov = self.at_bound(rel, cov, range_max)
             self.known[key] = _Remembered(*self._start(own + rel, cov), t, t, t, active)
             return self.cautious(key, own)
         y, h, noise = self._measurement(m, own, rel, cov, bearing)
@@ -237,10 +257,20 @@ class NeighbourMemory:
         speed = float(np.linalg.norm(m.x[3:]))
         if speed > self.v_max:  # a vehicle no faster than its top speed (state constraint)
             m.x[3:] *= self.v_max / speed
+        reach = m.x[:3] - own
+        if np.linalg.norm(reach) > range_max:  # no farther than the brightness allows
+            m.x[:3] = own + _unit(reach) * range_max
         m.t_seen, m.active = t, active
         if not bearing:
             m.t_fix = t
         return self.cautious(key, own)
+
+
+@functools.lru_cache(maxsize=4)
+def _photometry(sensor: SensorParams) -> Photometry:
+    """The rig's cameras' photometric calibration on the analytic renderer (once a process,
+    ~3 s: the cameras of the default rig are one model)."""
+    return calibrate_photometry(default_rig().cameras[0], load_layout(), load_codes(bit_rate=FPS), sensor)
 
 
 @dataclass(frozen=True)
@@ -275,6 +305,7 @@ class UvdarRenderSensing(UvdarModelSensing):
         rig = default_rig()
         self.rig = rig
         self.scenes, self.renderers, self.decoders = [], [], []
+        photometry = _photometry(SensorParams()) if sc_.spec.uvdar_photometry else None
         offsets = rng.uniform(0.3, 0.7, n + 1) / FPS
         for i in range(n):
             others = [j for j in range(n) if j != i]
@@ -290,7 +321,8 @@ class UvdarRenderSensing(UvdarModelSensing):
             self.renderers.append([AnalyticRenderer(scene, cam, SensorParams(),
                                                     seed=int(rng.integers(1 << 30))) for cam in rig])
             params = DecoderParams(shared_targets=(self.book.active_target,))
-            self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params) for cam in rig])
+            self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params, photometry=photometry)
+                                  for cam in rig])
         hold = sc_.spec.uvdar_hold
         self.memory = [NeighbourMemory(hold, sc_.spec.swarm.limits.v_max) for _ in range(n)]
         # The predator as estimated (margin 0): Active mode starts when the estimate is within
@@ -319,14 +351,16 @@ class UvdarRenderSensing(UvdarModelSensing):
                     scene.set_active_window(k, -np.inf, -np.inf)
         self.was_active = active
 
-    def _remembered(self, i: int, t: float, own: Vec, seen: list[tuple[int | None, int, Vec, Vec, bool]],
+    def _remembered(self, i: int, t: float, own: Vec,
+                    seen: list[tuple[int | None, int, Vec, Vec, bool, float]],
                     n: int) -> list[tuple[int, Vec, bool]]:
         """Rows (id, relative position, active code) of observer ``i`` from its decoded
-        neighbours ``seen`` (MAV index or None, id, position, covariance, active code) and its
-        ``NeighbourMemory``; without memory (``uvdar_hold`` 0) the decoded estimates as they are."""
+        neighbours ``seen`` (MAV index or None, id, position, covariance, active code, range
+        bound) and its ``NeighbourMemory``; without memory (``uvdar_hold`` 0) the decoded
+        estimates as they are."""
         memory = self.memory[i]
         if memory.hold <= 0:
-            return [(out, rel, active) for _, out, rel, _, active in seen]
+            return [(out, rel, active) for _, out, rel, _, active, _ in seen]
         memory.forget(t)
         taken = {key for key, *_ in seen if key is not None}
         unnamed = [k for k, (key, *_) in enumerate(seen) if key is None]
@@ -334,32 +368,35 @@ class UvdarRenderSensing(UvdarModelSensing):
         sightings = [(seen[k][2], seen[k][3]) for k in unnamed]
         matched = dict(zip(unnamed, memory.associate(t, own, sightings, taken)))
         rows = []
-        for k, (key, out, rel, cov, active) in enumerate(seen):
+        for k, (key, out, rel, cov, active, range_max) in enumerate(seen):
             if key is None:
                 key = matched[k]
-                if key is None:
+                if key is None:  # as decoded; a single spot no farther than its bound allows
+                    if range_std(rel, cov) >= MAX_RANGE_STD and np.isfinite(range_max):
+                        rel = memory.at_bound(rel, cov, range_max)[0]
                     rows.append((out, rel, active))
                     continue
                 out = n + key
                 taken.add(key)
-            fused = memory.observe(key, t, own, rel, cov, active)
+            fused = memory.observe(key, t, own, rel, cov, active, range_max)
             rows.append((out, rel if fused is None else fused, active))
         for key, m in memory.known.items():
             if key not in taken:  # lost: predicted on
                 rows.append((n + key if m.active else key, memory.cautious(key, own), m.active))
         return rows
 
-    def _predator(self, i: int, t: float, own: Vec, seen: tuple[Vec, Vec] | None) -> Vec | None:
+    def _predator(self, i: int, t: float, own: Vec, seen: tuple[Vec, Vec, float] | None) -> Vec | None:
         """Where observer ``i`` places the predator from its decoded code (position,
-        covariance), or None. A predator seen as one LED spot has no range: without memory it
-        cannot be placed within d_E1, so it does not count as detected; with memory its range is
-        its track's, and a predator lost for less than ``uvdar_hold`` is predicted on."""
+        covariance, range bound), or None. A predator seen as one LED spot has no range:
+        without memory it cannot be placed within d_E1, so it does not count as detected; with
+        memory its range is its track's (or its brightness bound's), and a predator lost for
+        less than ``uvdar_hold`` is predicted on."""
         memory = self.predator_memory[i]
         if memory.hold <= 0:
-            return seen[0] if seen is not None and range_std(*seen) < MAX_RANGE_STD else None
+            return seen[0] if seen is not None and range_std(seen[0], seen[1]) < MAX_RANGE_STD else None
         memory.forget(t)
         if seen is not None:
-            return memory.observe(0, t, own, seen[0], seen[1], False)
+            return memory.observe(0, t, own, seen[0], seen[1], False, seen[2])
         return memory.cautious(0, own) if 0 in memory.known else None
 
     def _pseudo_id(self, instance: int, n: int) -> tuple[int | None, int]:
@@ -398,23 +435,23 @@ class UvdarRenderSensing(UvdarModelSensing):
                 self.timing["frames"] += len(frames)
                 if est is not None:
                     latest[cam.name] = est
-            seen: list[tuple[int | None, int, Vec, Vec, bool]] = []
-            predator: tuple[Vec, Vec] | None = None
+            seen: list[tuple[int | None, int, Vec, Vec, bool, float]] = []
+            predator: tuple[Vec, Vec, float] | None = None
             fused = fuse_rig(latest, self.rig) if latest else None
             for k in range(len(fused) if fused is not None else 0):
-                target, cov = int(fused.target[k]), fused.covariance[k]
+                target, cov, bound = int(fused.target[k]), fused.covariance[k], float(fused.range_max[k])
                 if target == self.book.predator_target:
-                    predator = (fused.position[k], cov)
+                    predator = (fused.position[k], cov, bound)
                 elif target == self.book.active_target:
                     # An escaping MAV shows no identity; the decoder still tells the MAVs that
                     # share the code apart (its instance labels), which key them here.
                     key, out = self._pseudo_id(int(fused.instance[k]), n)
-                    seen.append((key, out, fused.position[k], cov, True))
+                    seen.append((key, out, fused.position[k], cov, True, bound))
                 else:
                     match = np.nonzero(self.identity == target)[0]
                     if len(match) and match[0] != i:
                         j = int(match[0])
-                        seen.append((j, j, fused.position[k], cov, False))
+                        seen.append((j, j, fused.position[k], cov, False, bound))
             rows[i] = self._remembered(i, t, own[i], seen, n)
             rel_pred = self._predator(i, t, own[i], predator)
             if rel_pred is not None:

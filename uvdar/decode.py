@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from uvdar.camera import CameraModel
 from uvdar.detect import Blobs, detect_blobs, detect_fast_ring
 from uvdar.markers import CodeSet, LedLayout
-from uvdar.pose import SpreadModel, estimate_position
+from uvdar.pose import Photometry, SpreadModel, estimate_position
 from uvdar.track import MarkerTracker, Track, TrackerParams, make_matcher
 
 Vec = NDArray[np.float64]
@@ -38,13 +38,18 @@ class TargetEstimates:
     # vehicle shows; for a shared code (``DecoderParams.shared_targets``) a label that lasts
     # while the decoder follows that vehicle (``UvdarDecoder`` explains them). None: ``target``.
     instance: NDArray[np.int64] | None = None
+    # (n,) m, an upper bound on the distance from the camera by the brightest marker
+    # (``Photometry``); None: no bound (inf).
+    range_max: Vec | None = None
 
     def __post_init__(self) -> None:
         n = len(self.target)
         if self.instance is None:
             object.__setattr__(self, "instance", np.asarray(self.target, dtype=np.int64).copy())
+        if self.range_max is None:
+            object.__setattr__(self, "range_max", np.full(n, np.inf))
         for name, shape in (("position", (n, 3)), ("covariance", (n, 3, 3)), ("n_markers", (n,)),
-                            ("code", (n,)), ("instance", (n,))):
+                            ("code", (n,)), ("instance", (n,)), ("range_max", (n,))):
             if np.shape(getattr(self, name)) != shape:
                 raise ValueError(f"TargetEstimates.{name} must have shape {shape}")
 
@@ -74,9 +79,11 @@ def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
     and instance (C = (sum C_i^-1)^-1, p = C sum C_i^-1 p_i). Instances a camera labelled
     itself (negative) stay that camera's: their labels become ``label * cameras - index``,
     unique in the rig. The range along the fused bearing is the cameras' ranges' inverse-
-    variance mean (no triangulation over the rig's baseline). Frame and time from the
-    first camera."""
+    variance mean (no triangulation over the rig's baseline). A range bound holds from the
+    body origin |t| farther (|p_b| <= |p_c| + |t|); the rig's is its cameras' least. Frame and
+    time from the first camera."""
     by_target: dict[tuple[int, int], list[tuple[Vec, Vec, int, int]]] = {}
+    bound: dict[tuple[int, int], float] = {}
     first = next(iter(estimates.values()))
     cams = len(estimates)
     for index, (name, est) in enumerate(estimates.items()):
@@ -88,7 +95,9 @@ def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
             inst = int(est.instance[k])
             key = (int(est.target[k]), inst if inst >= 0 else inst * cams - index)
             by_target.setdefault(key, []).append((p, C, int(est.n_markers[k]), int(est.code[k])))
-    targets, instances, pos, cov, count, code = [], [], [], [], [], []
+            reach = float(est.range_max[k]) + float(np.linalg.norm(t))
+            bound[key] = min(bound.get(key, np.inf), reach)
+    targets, instances, pos, cov, count, code, bounds = [], [], [], [], [], [], []
     for (target, inst), parts in sorted(by_target.items()):
         info = sum(np.linalg.inv(C) for _, C, _, _ in parts)
         C = np.linalg.inv(info)
@@ -110,13 +119,15 @@ def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
         cov.append(C)
         count.append(sum(n for _, _, n, _ in parts))
         code.append(max(parts, key=lambda x: x[2])[3])
+        bounds.append(bound[(target, inst)])
     n = len(targets)
     return TargetEstimates(frame=first.frame, t=first.t, target=np.asarray(targets, dtype=np.int64),
                            position=np.asarray(pos).reshape(n, 3),
                            covariance=np.asarray(cov).reshape(n, 3, 3),
                            n_markers=np.asarray(count, dtype=np.int64),
                            code=np.asarray(code, dtype=np.int64),
-                           instance=np.asarray(instances, dtype=np.int64))
+                           instance=np.asarray(instances, dtype=np.int64),
+                           range_max=np.asarray(bounds, dtype=np.float64).reshape(n))
 
 
 class UvdarDecoder:
@@ -127,12 +138,16 @@ class UvdarDecoder:
     code before the switch keeps that vehicle as its instance label (the tracker follows
     the blob through the change of code); a marker first seen with the shared code joins
     the nearest labelled marker of that code within ``instance_gate`` px, or starts a new
-    vehicle with a fresh negative label. One estimate per (target, instance).
+    vehicle with a fresh negative label. One estimate per (target, instance). With a
+    ``photometry`` of the camera, each estimate carries an upper bound on its range from its
+    brightest marker (``TargetEstimates.range_max``; inf without).
     """
 
     def __init__(self, camera: CameraModel, layout: LedLayout, codes: CodeSet, fps: float,
-                 params: DecoderParams | None = None, mask: NDArray[np.bool_] | None = None) -> None:
+                 params: DecoderParams | None = None, mask: NDArray[np.bool_] | None = None,
+                 photometry: Photometry | None = None) -> None:
         self.camera = camera
+        self.photometry = photometry
         self.layout = layout
         self.codes = codes
         self.fps = fps
@@ -214,7 +229,7 @@ class UvdarDecoder:
             labels = self._instances(tracks, members, frame) if target in shared else [target] * len(members)
             for i, label in zip(members, labels):
                 groups.setdefault((target, label), []).append(i)
-        targets, instances, pos, cov, count, shown = [], [], [], [], [], []
+        targets, instances, pos, cov, count, shown, brightest = [], [], [], [], [], [], []
         order = [i for _, members in sorted(groups.items()) for i in members]
         all_bearings = (self.camera.unproject(np.array([tracks[i].predict(frame) for i in order]))
                         if order else np.zeros((0, 3)))
@@ -232,10 +247,14 @@ class UvdarDecoder:
             count.append(est.n_markers)
             member_codes = codes[members]
             shown.append(int(np.bincount(member_codes).argmax()))
+            brightest.append(max(tracks[i].intensity for i in members))
         n = len(targets)
+        bound = (self.photometry.max_range(brightest) if self.photometry is not None and n
+                 else np.full(n, np.inf))
         return TargetEstimates(frame=frame, t=t, target=np.asarray(targets, dtype=np.int64),
                                position=np.asarray(pos).reshape(n, 3),
                                covariance=np.asarray(cov).reshape(n, 3, 3),
                                n_markers=np.asarray(count, dtype=np.int64),
                                code=np.asarray(shown, dtype=np.int64),
-                               instance=np.asarray(instances, dtype=np.int64))
+                               instance=np.asarray(instances, dtype=np.int64),
+                               range_max=np.asarray(bound, dtype=np.float64).reshape(n))

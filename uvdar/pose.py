@@ -7,6 +7,11 @@ appear across the line of sight, per number of visible spots; the range is that 
 over the observed angular spread, and its spread over yaws gives the range variance.
 A single visible spot gives a bearing with a long range covariance. Camera frame
 (OpenCV), metres.
+
+Beyond the thesis: a spot's brightness bounds its distance. ``Photometry`` holds the
+brightest a spot can look at each distance (its LEDs facing the camera); a dimmer look is
+the LED turned away or farther, never nearer, so a single spot, which has no range from
+the spread, still has an upper bound on it.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from uvdar.markers import LedLayout
 
@@ -55,6 +60,39 @@ class SpreadModel:
         mean = np.array([np.mean(w) if w else np.nan for w in widths])
         std = np.array([np.std(w) if w else np.nan for w in widths])
         return SpreadModel(mean=mean, std=std, spot_count=k)
+
+
+@dataclass(frozen=True, eq=False)
+class Photometry:
+    """The largest summed intensity (DN above the background) of one spot's blob at each
+    ``distance`` from the camera, over the views of the spot (a calibration of the camera,
+    its exposure and the LEDs; ``synth_data.analytic.calibrate_photometry`` makes one for
+    the analytic renderer)."""
+
+    distance: Vec  # (k,) m, increasing
+    intensity: Vec  # (k,) DN
+
+    def __post_init__(self) -> None:
+        d = np.asarray(self.distance, dtype=np.float64)
+        i = np.asarray(self.intensity, dtype=np.float64)
+        if d.ndim != 1 or d.shape != i.shape or len(d) < 2:
+            raise ValueError("Photometry needs two or more distances and as many intensities")
+        if not (np.all(np.diff(d) > 0) and d[0] > 0 and np.all(i > 0)):
+            raise ValueError("Photometry distances must increase from above 0, intensities be positive")
+        # As bright as at any farther distance (saturation can make a near spot look dimmer
+        # than a slightly farther one): the bound is the farthest distance that bright.
+        object.__setattr__(self, "distance", d)
+        object.__setattr__(self, "intensity", np.maximum.accumulate(i[::-1])[::-1])
+
+    def max_range(self, intensity: ArrayLike) -> Vec:
+        """Upper bound (m) on the distance of spots of summed ``intensity`` (DN): the table
+        interpolated in log-log; beyond its far end the inverse square law; brighter than at its
+        nearest distance, that distance."""
+        i = np.maximum(np.asarray(intensity, dtype=np.float64), 1e-9)
+        near_to_far = np.log(self.intensity[::-1]), np.log(self.distance[::-1])
+        d = np.exp(np.interp(np.log(i), *near_to_far))
+        far = self.distance[-1] * np.sqrt(self.intensity[-1] / i)  # flux ~ 1/d^2
+        return np.where(i < self.intensity[-1], far, d)
 
 
 @dataclass(frozen=True, eq=False)

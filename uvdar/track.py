@@ -32,6 +32,7 @@ class Track:
     last_seen: int  # frame index
     bits: list[int] = field(default_factory=list)  # one per frame since the track started
     hits: int = 1
+    intensity: float = 0.0  # DN, the blob's summed intensity at the last sighting
 
     def predict(self, frame: int) -> Vec:
         return self.uv + self.velocity * (frame - self.last_seen)
@@ -81,6 +82,7 @@ class MarkerTracker:
                     tr.uv = tr.predict(frame) + p.alpha * resid
                     tr.velocity = tr.velocity + p.beta * resid / max(dt, 1)
                     tr.last_seen = frame
+                    tr.intensity = float(blobs.intensity[c])
                     tr.bits.append(1)
                     tr.hits += 1
                     matched_tracks.add(r)
@@ -93,7 +95,8 @@ class MarkerTracker:
         self.tracks = [tr for tr in self.tracks if frame - tr.last_seen <= p.max_missed]
         for c in range(len(blobs)):
             if c not in matched_blobs:
-                self.tracks.append(Track(self._next_id, blobs.uv[c].copy(), np.zeros(2), frame, [1]))
+                self.tracks.append(Track(self._next_id, blobs.uv[c].copy(), np.zeros(2), frame, [1],
+                                         intensity=float(blobs.intensity[c])))
                 self._next_id += 1
         return self.tracks
 

@@ -70,6 +70,30 @@ def test_a_head_on_neighbour_seen_as_one_spot_keeps_closing():
     assert np.all(handed <= est + 1e-9) and np.all(handed >= memory.floor - 1e-9)
 
 
+def test_a_single_spot_with_a_brightness_bound_starts_at_the_bound():
+    """Never ranged, one spot bounded at 4 m: the track starts at the bound, range spread 2 m, and
+    the controller gets it a spread nearer (2 m). A bound of 2 m is handed at the 1.5 m floor."""
+    memory = NeighbourMemory(hold=1.0)
+    out = memory.observe(1, 0.0, OWN, *_single_spot([3.0, 0.0, 0.0]), False, range_max=4.0)
+    np.testing.assert_allclose(memory.predicted(1, 0.0, OWN), [4.0, 0.0, 0.0], atol=1e-9)
+    assert range_std(memory.predicted(1, 0.0, OWN), memory.known[1].P[:3, :3]) == pytest.approx(2.0)
+    np.testing.assert_allclose(out, [2.0, 0.0, 0.0], atol=1e-9)
+    near = memory.observe(2, 0.0, OWN, *_single_spot([0.0, 1.0, 0.0]), False, range_max=2.0)
+    assert np.linalg.norm(near) == pytest.approx(memory.floor)
+
+
+def test_a_track_beyond_the_brightness_bound_is_drawn_onto_it():
+    """A neighbour ranged at 8 m whose next single spot is bright enough to be at most 5 m away:
+    the track's range is 5 m (estimate projection), its bearing the filter's."""
+    memory = NeighbourMemory(hold=1.0)
+    rel = np.array([8.0, 0.0, 0.0])
+    memory.observe(4, 0.0, OWN, rel, _cov(rel, 0.5), False)
+    memory.observe(4, 0.1, OWN, *_single_spot(rel), False, range_max=5.0)
+    assert np.linalg.norm(memory.predicted(4, 0.1, OWN)) == pytest.approx(5.0)
+    memory.observe(4, 0.2, OWN, *_single_spot(rel), False, range_max=9.0)  # a looser bound: no pull
+    assert np.linalg.norm(memory.predicted(4, 0.2, OWN)) == pytest.approx(5.0, abs=0.1)
+
+
 def test_lost_neighbours_are_predicted_for_hold_seconds_then_forgotten():
     memory = NeighbourMemory(hold=1.0)
     for k in range(5):

@@ -232,3 +232,68 @@ def test_rig_fusion_does_not_triangulate_two_single_spots():
     u = fused.position[0] / np.linalg.norm(fused.position[0])
     assert np.sqrt(u @ fused.covariance[0] @ u) > 4.0  # two 6 m spreads: ~6/sqrt(2), not a few cm
     assert np.linalg.norm(fused.position[0]) == pytest.approx(model.default_range, rel=0.05)
+
+
+def test_photometry_reads_a_range_bound_off_its_table():
+    from uvdar.pose import Photometry
+
+    table = Photometry(np.array([1.0, 2.0, 4.0]), np.array([400.0, 100.0, 25.0]))
+    np.testing.assert_allclose(table.max_range([400.0, 100.0, 50.0, 25.0]), [1.0, 2.0, 2 * np.sqrt(2), 4.0])
+    assert table.max_range(25.0 / 4)[()] == pytest.approx(8.0)  # beyond the table: flux ~ 1/d^2
+    assert table.max_range(1e4)[()] == pytest.approx(1.0)  # brighter than ever: the nearest distance
+    # A saturated near spot dimmer than a farther one: the bound is the farthest that bright.
+    saturated = Photometry(np.array([1.0, 2.0, 3.0]), np.array([100.0, 50.0, 60.0]))
+    np.testing.assert_allclose(saturated.intensity, [100.0, 60.0, 60.0])
+    assert saturated.max_range(55.0)[()] > 3.0
+    with pytest.raises(ValueError, match="increase"):
+        Photometry(np.array([2.0, 1.0]), np.array([10.0, 20.0]))
+    with pytest.raises(ValueError, match="two or more"):
+        Photometry(np.array([1.0]), np.array([10.0]))
+
+
+def test_the_brightness_bound_holds_for_rendered_mavs():
+    """MAVs at random distances (1-20 m), bearings, yaws and velocities before the left camera,
+    calibrated on the analytic renderer: the decoded range bound is never below the true distance,
+    and it is tight enough to place a single spot (median 1.1-1.4 times the distance)."""
+    from synth_data import scene as sc
+    from synth_data.photometry import calibrate_photometry
+    from uvdar.camera import default_rig
+    from uvdar.markers import CodeBook
+
+    codes, layout, rig = load_codes(bit_rate=60.0), load_layout(), default_rig()
+    book, cam = CodeBook(codes), rig["left"]
+    photometry = calibrate_photometry(cam, layout, codes)
+    rng = np.random.default_rng(0)
+    up = np.array([0.0, 0.0, 20.0])
+    ratios = []
+    for trial in range(20):
+        d, az, el = rng.uniform(1.0, 20.0), rng.uniform(0.1, np.pi - 0.1), rng.uniform(-0.3, 0.3)
+        start = up + d * np.array([np.cos(az) * np.cos(el), np.sin(az) * np.cos(el), np.sin(el)])
+        motion = sc.Linear(tuple(start), tuple(rng.normal(0.0, 2.0, 3)), yaw=float(rng.uniform(0, 2 * np.pi)))
+        target = sc.Target(0, motion, layout, clock_offset=0.5 / 60)
+        scene = sc.Scene(observer=sc.Static(tuple(up)), rig=rig, targets=(target,), codebook=book)
+        decoder = UvdarDecoder(cam.model, layout, codes, 60.0, photometry=photometry)
+        for k, f in enumerate(AnalyticRenderer(scene, cam, seed=trial).render_batch(np.arange(1, 61) / 60)):
+            est = decoder.process(f.image, k, f.t)
+            if k >= 30 and len(est):
+                true = np.linalg.norm(cam.body_to_camera(motion.pose(np.array([f.t]))[0] - up)[0])
+                ratios.append(est.range_max[0] / true)
+    ratios = np.asarray(ratios)
+    assert len(ratios) > 400
+    assert ratios.min() >= 1.0
+    assert 1.1 <= np.median(ratios) <= 1.4
+
+
+def test_rig_fusion_keeps_the_least_range_bound_from_the_body_origin():
+    from uvdar.camera import default_rig
+    from uvdar.decode import TargetEstimates, fuse_rig
+
+    rig = default_rig()
+    body = np.array([[1.0, 2.5, 0.0]])
+    parts = {name: TargetEstimates(0, 0.0, np.array([2]), rig[name].body_to_camera(body), np.eye(3)[None],
+                                   np.array([1]), np.array([2]), range_max=np.array([bound]))
+             for name, bound in (("left", 5.0), ("right", 3.0))}
+    assert fuse_rig(parts, rig).range_max[0] == pytest.approx(3.0 + 0.1)  # the camera sits 0.1 m out
+    unbounded = {k: TargetEstimates(0, 0.0, v.target, v.position, v.covariance, v.n_markers, v.code)
+                 for k, v in parts.items()}
+    assert np.isinf(fuse_rig(unbounded, rig).range_max[0])
