@@ -15,8 +15,9 @@ so the runs land in ``--work`` and an interrupted study resumes.
 - Beyond the thesis: communication loss 0-50 %, predator speed, swarm size 3-100
   with UVDAR (model) sensing, the UVDAR sensor model against full render in the loop,
   render sensing with and without the neighbour memory (``uvdar_hold``, 0: the thesis'
-  controller sees only the current frames), and predator detection by the CNN against
-  the predator's UVDAR code.
+  controller sees only the current frames) and with and without the brightness bound on
+  single spots (``uvdar_photometry``), and predator detection by the CNN against the
+  predator's UVDAR code.
 
 Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR]``
 """
@@ -262,6 +263,12 @@ def main(argv: list[str] | None = None) -> int:
             [0.0, 1.0],
             ("t_r", "min_dist_predator", "min_dist_agents"),
         ),
+        "render_photometry": (
+            "four-uvdar-onestates-nocomm",
+            "uvdar_photometry",
+            [False, True],
+            ("t_r", "min_dist_predator", "min_dist_agents"),
+        ),
         "predator_cnn_vs_uvdar": (
             "four-uvdar-one-nocomm",
             "predator.sensing",
@@ -272,11 +279,12 @@ def main(argv: list[str] | None = None) -> int:
     study["beyond"] = {}
     for name, (scenario, key, values, metrics) in grids.items():
         run_seeds = few if name == "swarm_size" else seeds
-        if name in ("sensing_model_vs_render", "render_memory"):  # render sensing: ~30 s a run
+        render = name in ("render_memory", "render_photometry")
+        if render or name == "sensing_model_vs_render":  # render sensing: ~30 s a run
             run_seeds = seeds[:2] if args.quick else seeds[:10]
         if name == "predator_cnn_vs_uvdar":  # every control step renders RGB frames and runs the CNN
             run_seeds = seeds[:2] if args.quick else seeds[:5]
-        r = run_sweep(tasks(scenario, run_seeds, key, values, render=name == "render_memory"),
+        r = run_sweep(tasks(scenario, run_seeds, key, values, render=render),
                       args.work / name, workers=args.workers)
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}

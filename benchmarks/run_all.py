@@ -164,6 +164,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             ("swarm_size", "Swarm size with UVDAR (model) sensing"),
             ("sensing_model_vs_render", "UVDAR sensor model against full render in the loop"),
             ("render_memory", "Render sensing without (0, the thesis) and with the neighbour memory [s]"),
+            ("render_photometry", "Render sensing without (thesis) and with a brightness bound on range"),
             ("predator_cnn_vs_uvdar", "Predator detection: the CNN on RGB frames against its UVDAR code"),
         ):
             if name not in study["beyond"]:
