@@ -8,7 +8,9 @@ so the runs land in ``--work`` and an interrupted study resumes.
   seeds (default 20): mean and 95 % interval of t_s, t_d, t_e, t_r, minimum distances,
   collisions and escape rate, beside the thesis' numbers. The UVDAR scenarios run the
   fitted UVDAR sensor model there (``--sensing model``); the 4-MAV UVDAR tables (5.5-5.8,
-  A.1, A.2) run again with full render in the loop, their default (``chapter5_render``).
+  A.1, A.2) run again with full render in the loop, their default (``chapter5_render``),
+  and once more with the braking term beyond the thesis (``chapter5_render_braking``,
+  ``controller.params.BrakingParams``).
 - The thesis' comparisons: escape against Boids alone, with against without
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
@@ -236,6 +238,11 @@ def main(argv: list[str] | None = None) -> int:
     res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
     study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
     study["chapter5_render_seeds"] = render_seeds
+    # The same runs with the braking term beyond the thesis (controller.params.BrakingParams).
+    braking = (("params_override.braking", {}),)
+    ch5b = [Task(t.scenario, t.seed, t.overrides + braking) for t in ch5r]
+    res_b = run_sweep(ch5b, args.work / "chapter5_render_braking", workers=args.workers)
+    study["chapter5_render_braking"] = side_by_side(res_b, RENDER_TABLES)
     few = seeds[: max(3, n // 2)]
     grids = {
         "comm_loss": ("six-states-one-comm", "comm.loss", [0.0, 0.1, 0.25, 0.5], ("t_r", "t_d")),

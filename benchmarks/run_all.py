@@ -143,6 +143,15 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                 "",
             ]
             lines += _chapter5_table(study["chapter5_render"])
+        if study.get("chapter5_render_braking"):
+            lines += [
+                "",
+                "The same render runs with the braking term beyond the thesis (`params_override: "
+                "{braking: {}}`, `controller.params.BrakingParams`: a neighbour closed on faster "
+                "than a 1 m/s^2 braking curve allows is pushed away):",
+                "",
+            ]
+            lines += _chapter5_table(study["chapter5_render_braking"])
         lines += [
             "",
             "### The thesis' comparisons",

@@ -166,6 +166,15 @@ def escape(rel_predators: ArrayLike, p: EscapeForceParams) -> Vec:
     return -(eps[:, None] * units).sum(axis=0) / len(pts)  # (4.1)
 
 
+def braking_curve(distance: ArrayLike, a: float, p: float) -> Vec:
+    """Vasarhelyi et al. (2018), eq. 5: the speed that stops within ``distance`` (m) braking at
+    ``a`` (m/s^2), with a linear final approach of gain ``p`` (1/s); 0 at or below 0 m."""
+    r = np.asarray(distance, dtype=np.float64)
+    linear = r * p
+    curve = np.sqrt(np.maximum(2.0 * a * r - a**2 / p**2, 0.0))
+    return np.where(r <= 0.0, 0.0, np.where(linear < a / p, linear, curve))
+
+
 def following(velocities: ArrayLike, p: FollowingParams) -> Vec:
     """Following force F_F (4.5): mean of epsilon_i v_i/||v_i|| over the ``(n,3)`` velocities."""
     vel = as_points(velocities, "velocities")

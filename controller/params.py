@@ -141,6 +141,24 @@ class EscapeParams:
 
 
 @dataclass(frozen=True)
+class BrakingParams:
+    """Beyond the thesis: a braking term after the velocity-alignment friction of Vasarhelyi
+    et al. (Science Robotics 3(20), 2018, eqs. 3-5), on the closing speed only. A neighbour
+    approached faster than the braking curve ``D(d - r_0, a, p)`` allows at distance ``d``
+    is pushed away along the line of sight by ``gain`` times the excess speed. The thesis'
+    Separation (2.10)-(2.13) grows with nearness alone and cannot stop two MAVs closing
+    head-on at top speed; this term does, from where braking at ``a`` must begin."""
+
+    r_0: float = 1.0  # m, distance at which no closing speed is allowed
+    a: float = 1.0  # m/s^2, deceleration of the braking curve
+    p: float = 2.0  # 1/s, gain of the curve's linear part near r_0
+    gain: float = 1.0  # 1/s, acceleration per m/s of excess closing speed
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "r_0", "a", "p", "gain")
+
+
+@dataclass(frozen=True)
 class ModeParams:
     """Cohesion and Separation parameters of one escape mode (Tables 4.1, 4.2)."""
 
@@ -159,6 +177,7 @@ class SwarmParams:
     obstacle: ObstacleParams | None = None  # None where the table lists none
     escape: EscapeParams | None = None  # None for Boids without escape behaviour
     following: FollowingParams | None = None
+    braking: BrakingParams | None = None  # beyond the thesis; None: the thesis' forces only
     name: str = ""
     notes: tuple[str, ...] = field(default=())
 
@@ -214,6 +233,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "obstacle"): ObstacleParams,
     (SwarmParams, "escape"): EscapeParams,
     (SwarmParams, "following"): FollowingParams,
+    (SwarmParams, "braking"): BrakingParams,
     (ModeParams, "cohesion"): CohesionParams,
     (ModeParams, "separation"): SeparationParams,
 }

@@ -348,8 +348,15 @@ class SwarmController:
             f_f = _masked_sum(eps[..., None] * u_v, near) * inv_count  # (4.5)
             f_f = np.where((mode == PASSIVE)[:, None], f_f, 0.0)
         f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
-        return {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
-                "escape": f_e, "following": f_f}
+        terms = {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
+                 "escape": f_e, "following": f_f}
+        if p.braking is not None:  # beyond the thesis (params.BrakingParams)
+            b = p.braking
+            closing = np.einsum("nki,nki->nk", obs.velocity[:, None, :] - obs.nbr_vel, unit)
+            allowed = forces.braking_curve(dist - b.r_0, b.a, b.p)
+            excess = np.where(near, np.maximum(closing - allowed, 0.0), 0.0)
+            terms["braking"] = -b.gain * _wsum(excess, unit)
+        return terms
 
     def step(self, obs: SwarmObservation, t: float, escape_enabled: bool = True) -> SwarmDecision:
         """One control step of every agent at time ``t`` (s).
