@@ -235,3 +235,14 @@ def test_vectorised_forces_match_the_loop(rel, vel):
     np.testing.assert_allclose(forces.following(rel, FOL), ref_following(rel, FOL), atol=1e-9)
     expected_alignment = 0.1 * rel.mean(axis=0) if len(rel) else np.zeros(3)
     np.testing.assert_allclose(forces.alignment(rel, 0.1), expected_alignment, atol=1e-12)
+
+
+def test_braking_curve_branches():
+    from controller.forces import braking_curve
+
+    a, p = 1.0, 2.0  # linear up to a/p = 0.5 m/s, i.e. 0.25 m; then sqrt(2 a r - a^2/p^2)
+    np.testing.assert_allclose(braking_curve([-1.0, 0.0, 0.1, 0.25, 2.0], a, p),
+                               [0.0, 0.0, 0.2, 0.5, np.sqrt(4.0 - 0.25)])
+    r = np.linspace(0.0, 10.0, 1001)
+    assert np.all(np.diff(braking_curve(r, a, p)) >= 0)  # monotone and continuous at a/p^2
+    assert abs(braking_curve(0.25 + 1e-9, a, p) - 0.5) < 1e-6

@@ -80,3 +80,28 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         vel = np.clip(batch.desired_velocity, -3, 3)
     if params.has_escape:
         assert len(seen_modes) >= 2  # the run went through transitions
+
+
+def test_braking_pushes_apart_only_what_closes_too_fast():
+    """Two MAVs 4 m apart closing head-on at 2 m/s each: the braking curve allows
+    sqrt(2 a (4 - r_0) - a^2/p^2) = 2.40 m/s, so each is pushed back along the line of sight by
+    gain (4 - 2.40); flying apart, or without the term (the thesis), nothing."""
+    from controller.params import BrakingParams
+
+    base = SwarmParams.preset("gazebo-4-uvdar")
+    params = SwarmParams.from_dict({"braking": {}}, base=base)
+    assert params.braking == BrakingParams()
+
+    def brake(v, p):
+        pos = np.array([[0.0, 0.0, 5.0], [4.0, 0.0, 5.0]])
+        vel = np.array([[v, 0.0, 0.0], [-v, 0.0, 0.0]])
+        obs = SwarmObservation(pos, vel, np.array([[1], [0]]), (pos[::-1] - pos)[:, None, :],
+                               vel[::-1][:, None, :], np.zeros((2, 1), bool), Padded.empty(2),
+                               Padded.empty(2), Padded.empty(2))
+        return SwarmController(2, p, False).forces(obs, np.zeros(2, np.int8), Padded.empty(2))
+
+    allowed = np.sqrt(2 * 1.0 * 3.0 - 1.0 / 4.0)
+    np.testing.assert_allclose(brake(2.0, params)["braking"],
+                               [[-(4.0 - allowed), 0, 0], [4.0 - allowed, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(brake(-2.0, params)["braking"], 0.0)
+    assert "braking" not in brake(2.0, base)
