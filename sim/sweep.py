@@ -171,6 +171,16 @@ def dask_results(fn: Callable[[Any], Any], items: list, keys: list[str], schedul
             cluster.close()
 
 
+def _grid_as_text(results: pd.DataFrame) -> pd.DataFrame:
+    """Grid values that are mappings or lists (``params_override.braking: {}``) as JSON text:
+    Parquet cannot store an empty struct, and a table groups by hashable cells."""
+    for col in [c for c in results.columns if c.startswith("grid.")]:
+        if results[col].map(lambda v: isinstance(v, (dict, list))).any():
+            results[col] = results[col].map(lambda v: json.dumps(v, sort_keys=True)
+                                            if isinstance(v, (dict, list)) else v)
+    return results
+
+
 def run_sweep(tasks: list[Task], out_dir: str | Path, scheduler: str | None = None,
               workers: int = 2, progress: bool = True) -> pd.DataFrame:
     """Run the tasks not done yet on a Dask cluster (a local one unless ``scheduler`` names
@@ -186,7 +196,7 @@ def run_sweep(tasks: list[Task], out_dir: str | Path, scheduler: str | None = No
         tmp.replace(runs / f"{row['key']}.json")
     wanted = {t.key for t in tasks}
     rows = [json.loads(f.read_text()) for f in sorted(runs.glob("*.json")) if f.stem in wanted]
-    results = pd.DataFrame(rows)
+    results = _grid_as_text(pd.DataFrame(rows))
     results.to_parquet(out / "results.parquet", index=False)
     summarise(results).to_csv(out / "summary.csv", index=False)
     return results

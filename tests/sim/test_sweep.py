@@ -51,3 +51,18 @@ def test_bad_sweep_files(tmp_path, capsys):
     bad.write_text("scenarios: [six-states-all-comm]\nseedz: [1]\n")
     assert main(["sim", "sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "unknown key 'seedz'" in capsys.readouterr().err
+
+
+def test_mapping_grid_values_are_stored_as_json_text(tmp_path):
+    """A grid over a mapping (``params_override.braking: {}``) gathers into Parquet and groups."""
+    import pandas as pd
+
+    from sim.sweep import _grid_as_text, summarise
+
+    rows = pd.DataFrame([{"scenario": "s", "seed": k, "grid.params_override.braking": {} if k else None,
+                          "escaped": True, "t_r": 0.1 * k} for k in range(3)])
+    out = _grid_as_text(rows)
+    column = out["grid.params_override.braking"]
+    assert column.isna()[0] and list(column[1:]) == ["{}", "{}"]
+    out.to_parquet(tmp_path / "r.parquet", index=False)
+    assert sorted(summarise(out)["runs"]) == [1, 2]
