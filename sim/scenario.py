@@ -155,8 +155,9 @@ class SimScenarioSpec(Strict):
     # spot (sim.sensing_render.NeighbourMemory); 0: only what the current frames show (thesis)
     uvdar_hold: NonNegativeFloat = 1.0
     # --sensing render: a spot's brightness bounds its range (uvdar.pose.Photometry, calibrated
-    # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis)
-    uvdar_photometry: bool = True
+    # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis).
+    # Off by default: tracks started at the bound collapse under bearing-only updates (README).
+    uvdar_photometry: bool = False
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5
