@@ -143,12 +143,13 @@ class ForceBreakdown:
     obstacle: Vec
     escape: Vec
     following: Vec
+    braking: Vec = field(default_factory=lambda: np.zeros(3))  # beyond the thesis (BrakingParams)
 
     @property
     def total(self) -> Vec:
         """F_T: the sum of the terms."""
         return (self.cohesion + self.separation + self.alignment + self.obstacle
-                + self.escape + self.following)
+                + self.escape + self.following + self.braking)
 
 
 @dataclass(frozen=True)
@@ -295,6 +296,8 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
         obstacle=f_o,
         escape=f_e,
         following=f_f,
+        braking=(forces.braking(nb.rel_pos, nb.velocity - obs.own.velocity, params.braking)
+                 if params.braking is not None else zero),
     )
 
 

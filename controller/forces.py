@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controller.params import (
+    BrakingParams,
     CohesionParams,
     EscapeForceParams,
     FollowingParams,
@@ -173,6 +174,25 @@ def braking_curve(distance: ArrayLike, a: float, p: float) -> Vec:
     linear = r * p
     curve = np.sqrt(np.maximum(2.0 * a * r - a**2 / p**2, 0.0))
     return np.where(r <= 0.0, 0.0, np.where(linear < a / p, linear, curve))
+
+
+def braking_excess(distance: ArrayLike, closing: ArrayLike, p: BrakingParams) -> Vec:
+    """Closing speed (m/s) above what the braking curve allows at ``distance`` (m), else 0."""
+    allowed = braking_curve(np.asarray(distance, dtype=np.float64) - p.r_0, p.a, p.p)
+    return np.maximum(np.asarray(closing, dtype=np.float64) - allowed, 0.0)
+
+
+def braking(rel_pos: ArrayLike, rel_vel: ArrayLike, p: BrakingParams) -> Vec:
+    """Braking term (``BrakingParams``, beyond the thesis): minus the sum of ``gain`` times the
+    excess closing speed along each unit line of sight, over the ``(n,3)`` neighbours at
+    ``rel_pos`` moving at ``rel_vel`` relative to the agent."""
+    pts = as_points(rel_pos, "rel_pos")
+    vel = as_points(rel_vel, "rel_vel")
+    if len(pts) == 0:
+        return np.zeros(3)
+    dist, units = unit_vectors(pts)
+    closing = -np.einsum("ki,ki->k", vel, units)
+    return -p.gain * (braking_excess(dist, closing, p)[:, None] * units).sum(axis=0)
 
 
 def following(velocities: ArrayLike, p: FollowingParams) -> Vec:

@@ -353,9 +353,8 @@ class SwarmController:
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)
             b = p.braking
             closing = np.einsum("nki,nki->nk", obs.velocity[:, None, :] - obs.nbr_vel, unit)
-            allowed = forces.braking_curve(dist - b.r_0, b.a, b.p)
-            excess = np.where(near, np.maximum(closing - allowed, 0.0), 0.0)
-            terms["braking"] = -b.gain * _wsum(excess, unit)
+            excess = np.where(near, forces.braking_excess(dist, closing, b), 0.0)
+            terms["braking"] = -b.gain * _wsum(excess, unit)  # forces.braking, batched
         return terms
 
     def step(self, obs: SwarmObservation, t: float, escape_enabled: bool = True) -> SwarmDecision:

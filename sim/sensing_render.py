@@ -84,6 +84,12 @@ def range_std(rel: Vec, cov: Vec) -> float:
     return float(np.sqrt(max(unit @ cov @ unit, 0.0)))
 
 
+def bearing_only(rel: Vec, cov: Vec) -> bool:
+    """Whether an estimate has a bearing only: its range spread is ``MAX_RANGE_STD`` or more (a
+    single spot at the decoder's default range)."""
+    return range_std(rel, cov) >= MAX_RANGE_STD
+
+
 def _constant_velocity(dt: float, accel_std: float) -> tuple[Vec, Vec]:
     """Transition F and process noise Q over ``dt`` of a constant-velocity model driven by white
     acceleration of spectral density ``accel_std``^2 (the continuous white-noise model)."""
@@ -207,7 +213,7 @@ class NeighbourMemory:
             return [None] * len(sightings)
         for k in keys:
             self._predict(self.known[k], t)
-        bearing = [range_std(rel, cov) >= MAX_RANGE_STD for rel, cov in sightings]
+        bearing = [bearing_only(rel, cov) for rel, cov in sightings]
         cost = np.array([[self._distance(self.known[k], own, rel, cov, b) for k in keys]
                          for (rel, cov), b in zip(sightings, bearing)])
         rows, cols = linear_sum_assignment(np.minimum(cost, 1e6))
@@ -226,7 +232,7 @@ class NeighbourMemory:
         as a bearing only (a wrong pairing of spots); one of a vehicle ranged longer ago restarts
         its filter. A bearing pointing away from the prediction (the vehicle passed the
         observer) restarts it ``floor`` m along the ray."""
-        bearing = range_std(rel, cov) >= MAX_RANGE_STD
+        bearing = bearing_only(rel, cov)
         m = self.known.get(key)
         if m is not None:
             self._predict(m, t)
@@ -372,7 +378,7 @@ class UvdarRenderSensing(UvdarModelSensing):
             if key is None:
                 key = matched[k]
                 if key is None:  # as decoded; a single spot no farther than its bound allows
-                    if range_std(rel, cov) >= MAX_RANGE_STD and np.isfinite(range_max):
+                    if bearing_only(rel, cov) and np.isfinite(range_max):
                         rel = memory.at_bound(rel, cov, range_max)[0]
                     rows.append((out, rel, active))
                     continue
@@ -393,7 +399,7 @@ class UvdarRenderSensing(UvdarModelSensing):
         less than ``uvdar_hold`` is predicted on."""
         memory = self.predator_memory[i]
         if memory.hold <= 0:
-            return seen[0] if seen is not None and range_std(seen[0], seen[1]) < MAX_RANGE_STD else None
+            return seen[0] if seen is not None and not bearing_only(seen[0], seen[1]) else None
         memory.forget(t)
         if seen is not None:
             return memory.observe(0, t, own, seen[0], seen[1], False, seen[2])

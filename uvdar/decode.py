@@ -247,10 +247,10 @@ class UvdarDecoder:
             count.append(est.n_markers)
             member_codes = codes[members]
             shown.append(int(np.bincount(member_codes).argmax()))
-            brightest.append(max(tracks[i].intensity for i in members))
+            if self.photometry is not None:
+                brightest.append(max(tracks[i].intensity for i in members))
         n = len(targets)
-        bound = (self.photometry.max_range(brightest) if self.photometry is not None and n
-                 else np.full(n, np.inf))
+        bound = self.photometry.max_range(brightest) if brightest else np.full(n, np.inf)
         return TargetEstimates(frame=frame, t=t, target=np.asarray(targets, dtype=np.int64),
                                position=np.asarray(pos).reshape(n, 3),
                                covariance=np.asarray(cov).reshape(n, 3, 3),

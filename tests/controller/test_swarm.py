@@ -105,3 +105,9 @@ def test_braking_pushes_apart_only_what_closes_too_fast():
                                [[-(4.0 - allowed), 0, 0], [4.0 - allowed, 0, 0]], atol=1e-12)
     np.testing.assert_allclose(brake(-2.0, params)["braking"], 0.0)
     assert "braking" not in brake(2.0, base)
+    # The per-agent controller adds the same term.
+    agent = EscapeController(0, params, False)
+    d = agent.step(AgentState(np.array([0.0, 0.0, 5.0]), np.array([2.0, 0.0, 0.0])),
+                   Neighbours(np.array([1]), np.array([[4.0, 0.0, 0.0]]), np.array([[-2.0, 0.0, 0.0]]),
+                              np.array([False])), np.zeros((0, 3)), np.zeros((0, 3)), [], 0.0)
+    np.testing.assert_allclose(d.forces.braking, [-(4.0 - allowed), 0, 0], atol=1e-12)
