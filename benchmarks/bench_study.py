@@ -9,8 +9,9 @@ so the runs land in ``--work`` and an interrupted study resumes.
   collisions and escape rate, beside the thesis' numbers. The UVDAR scenarios run the
   fitted UVDAR sensor model there (``--sensing model``); the 4-MAV UVDAR tables (5.5-5.8,
   A.1, A.2) run again with full render in the loop, their default (``chapter5_render``),
-  and once more with the braking term beyond the thesis (``chapter5_render_braking``,
-  ``controller.params.BrakingParams``).
+  and once more with the thesis' forces alone (``chapter5_render_thesis``: without the
+  braking term beyond the thesis, ``controller.params.BrakingParams``, that these scenarios
+  add).
 - The thesis' comparisons: escape against Boids alone, with against without
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
@@ -157,12 +158,19 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
     return rows
 
 
+# Overrides that fly the thesis' controller in the 4-MAV UVDAR scenarios, which add the braking
+# term (controller.params.BrakingParams) and Kalman-filtered neighbour velocities.
+THESIS_FORCES = (("params_override.braking", None),)
+THESIS_CONTROLLER = THESIS_FORCES + (("tracking", "none"),)
+
+
 def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None,
-          render: bool = False) -> list[Task]:
-    """Runs of ``scenario`` over ``seeds`` (and ``key`` over ``values``). UVDAR scenarios run
-    the fitted UVDAR sensor model unless the grid sets the sensing or ``render``: their
-    default, render sensing, costs about half a minute a run."""
+          render: bool = False, extra: tuple = ()) -> list[Task]:
+    """Runs of ``scenario`` over ``seeds`` (and ``key`` over ``values``), with the overrides
+    ``extra``. UVDAR scenarios run the fitted UVDAR sensor model unless the grid sets the
+    sensing or ``render``: their default, render sensing, costs about half a minute a run."""
     base = (("sensing", "model"),) if "uvdar" in scenario and key != "sensing" and not render else ()
+    base += tuple(extra)
     if key is None:
         return [Task(scenario, s, base) for s in seeds]
     return [Task(scenario, s, base + ((key, v),)) for v in values for s in seeds]
@@ -238,11 +246,11 @@ def main(argv: list[str] | None = None) -> int:
     res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
     study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
     study["chapter5_render_seeds"] = render_seeds
-    # The same runs with the braking term beyond the thesis (controller.params.BrakingParams).
-    braking = (("params_override.braking", {}),)
-    ch5b = [Task(t.scenario, t.seed, t.overrides + braking) for t in ch5r]
-    res_b = run_sweep(ch5b, args.work / "chapter5_render_braking", workers=args.workers)
-    study["chapter5_render_braking"] = side_by_side(res_b, RENDER_TABLES)
+    # The same runs with the thesis' forces alone: without the scenarios' braking term
+    # (controller.params.BrakingParams, beyond the thesis).
+    ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES) for t in ch5r]
+    res_t = run_sweep(ch5t, args.work / "chapter5_render_thesis", workers=args.workers)
+    study["chapter5_render_thesis"] = side_by_side(res_t, RENDER_TABLES)
     few = seeds[: max(3, n // 2)]
     grids = {
         "comm_loss": ("six-states-one-comm", "comm.loss", [0.0, 0.1, 0.25, 0.5], ("t_r", "t_d")),
@@ -252,11 +260,14 @@ def main(argv: list[str] | None = None) -> int:
             [2.0, 3.0, 4.5, 6.0],
             ("min_dist_predator", "t_r"),
         ),
+        # The thesis' controller (no braking, finite-difference velocities): the Kalman filters
+        # of controller.tracking cost 20x the run time at 100 MAVs.
         "swarm_size": (
             "four-uvdar-all-nocomm",
             "swarm.count",
             [3, 6, 12, 25] if args.quick else [3, 6, 12, 25, 50, 100],
             ("min_dist_agents", "min_dist_predator", "real_time_factor"),
+            THESIS_CONTROLLER,
         ),
         "sensing_model_vs_render": (
             "four-uvdar-one-nocomm",
@@ -284,14 +295,14 @@ def main(argv: list[str] | None = None) -> int:
         ),
     }
     study["beyond"] = {}
-    for name, (scenario, key, values, metrics) in grids.items():
+    for name, (scenario, key, values, metrics, *extra) in grids.items():
         run_seeds = few if name == "swarm_size" else seeds
         render = name in ("render_memory", "render_photometry")
         if render or name == "sensing_model_vs_render":  # render sensing: ~30 s a run
             run_seeds = seeds[:2] if args.quick else seeds[:10]
         if name == "predator_cnn_vs_uvdar":  # every control step renders RGB frames and runs the CNN
             run_seeds = seeds[:2] if args.quick else seeds[:5]
-        r = run_sweep(tasks(scenario, run_seeds, key, values, render=render),
+        r = run_sweep(tasks(scenario, run_seeds, key, values, render=render, extra=extra[0] if extra else ()),
                       args.work / name, workers=args.workers)
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}

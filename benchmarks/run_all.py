@@ -143,15 +143,16 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                 "",
             ]
             lines += _chapter5_table(study["chapter5_render"])
-        if study.get("chapter5_render_braking"):
+        if study.get("chapter5_render_thesis"):
             lines += [
                 "",
-                "The same render runs with the braking term beyond the thesis (`params_override: "
-                "{braking: {}}`, `controller.params.BrakingParams`: a neighbour closed on faster "
-                "than a 1 m/s^2 braking curve allows is pushed away):",
+                "The same render runs with the thesis' forces alone (`params_override: {braking: "
+                "null}`; the 4-MAV UVDAR scenarios add the braking term beyond the thesis, "
+                "`controller.params.BrakingParams`: a neighbour closed on faster than a 1 m/s^2 "
+                "braking curve allows is pushed away):",
                 "",
             ]
-            lines += _chapter5_table(study["chapter5_render_braking"])
+            lines += _chapter5_table(study["chapter5_render_thesis"])
         lines += [
             "",
             "### The thesis' comparisons",
@@ -170,7 +171,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         for name, title in (
             ("comm_loss", "Communication loss"),
             ("predator_speed", "Predator speed"),
-            ("swarm_size", "Swarm size with UVDAR (model) sensing"),
+            ("swarm_size", "Swarm size with UVDAR (model) sensing, the thesis' controller"),
             ("sensing_model_vs_render", "UVDAR sensor model against full render in the loop"),
             ("render_memory", "Render sensing without (0, the thesis) and with the neighbour memory [s]"),
             ("render_photometry", "Render sensing without (thesis) and with a brightness bound on range"),

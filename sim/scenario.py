@@ -149,6 +149,8 @@ class SimScenarioSpec(Strict):
     sensing: Literal["states", "model", "render"] = "states"
     gps_noise: NonNegativeFloat = 0.1  # m, per axis
     velocity_noise: NonNegativeFloat = 0.0  # m/s, per axis, white (the shared estimate is smooth)
+    # Neighbours' velocities: finite differences (3.5) or Kalman-filtered (controller.tracking),
+    # for states sharing and --sensing model (render sensing filters its tracks in its memory)
     tracking: Literal["none", "kalman"] = "none"
     uvdar_noise_scale: PositiveFloat = 1.0  # --sensing model: multiplies the fitted errors
     # --sensing render: s a MAV predicts a neighbour its decoder lost, or one seen as a single
@@ -156,8 +158,7 @@ class SimScenarioSpec(Strict):
     uvdar_hold: NonNegativeFloat = 1.0
     # --sensing render: a spot's brightness bounds its range (uvdar.pose.Photometry, calibrated
     # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis).
-    # Off by default: tracks started at the bound collapse under bearing-only updates (README).
-    uvdar_photometry: bool = False
+    uvdar_photometry: bool = True
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5

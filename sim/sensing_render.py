@@ -107,10 +107,12 @@ class NeighbourMemory:
     velocity (white acceleration of ``accel_std`` m/s^2). A vehicle decoded with a range (the
     spread of two or more spots) updates it with the decoded position and its covariance; the
     first such estimate starts the filter (velocity 0 +- ``speed_std`` m/s). An estimate without
-    a range (a single spot: the decoder's default range) is a bearing: it corrects the filter
-    across the line of sight only (the position's distance along the measured ray is the
-    filter's own), so a vehicle closing head-on in the rig's blind cones, seen as one spot until
-    the MAVs meet, keeps closing at the velocity estimated before. A vehicle the decoder lost
+    a range (a single spot: the decoder's default range) is a bearing: it corrects the filter's
+    position and velocity across the line of sight only (a consider update: the range and the
+    closing speed are the filter's own), with the decoder's angular spread taken at the filter's
+    range plus ``spot_offset`` (the spot is one LED, not the centre), so a vehicle closing
+    head-on in the rig's blind cones, seen as one spot until the MAVs meet, keeps closing at the
+    velocity estimated before. A vehicle the decoder lost
     (blind seam, a hub in the way, the dark frames of a code switch) is predicted on for
     ``hold`` seconds; a vehicle first seen with the shared active-mode code is the remembered
     neighbour that fits it best within the filters' 99 % gates, if any. Bearing-only sightings
@@ -125,9 +127,11 @@ class NeighbourMemory:
     """
 
     def __init__(self, hold: float, v_max: float = np.inf, accel_std: float = 2.0, speed_std: float = 2.0,
-                 keep: float = 5.0, margin: float = 1.0, floor: float = 1.5) -> None:
+                 keep: float = 5.0, margin: float = 1.0, floor: float = 1.5,
+                 spot_offset: float = 0.0) -> None:
         self.hold, self.v_max, self.accel_std = hold, v_max, accel_std
         self.speed_std, self.keep, self.margin, self.floor = speed_std, keep, margin, floor
+        self.spot_offset = spot_offset
         self.known: dict[int, _Remembered] = {}
 
     def forget(self, t: float) -> None:
@@ -161,12 +165,12 @@ class NeighbourMemory:
     def at_bound(self, rel: Vec, cov: Vec, range_max: float) -> tuple[Vec, Vec]:
         """A bearing ``rel`` (covariance ``cov``) placed at the range bound ``range_max``: its
         position there, and a covariance of standard deviation ``range_max``/2 along the ray and
-        the bearing's spread across it at that range."""
+        the bearing's spread across it at that range, plus ``spot_offset``."""
         unit = _unit(rel)
         across = np.eye(3) - np.outer(unit, unit)
         scale = range_max / max(float(np.linalg.norm(rel)), 1e-9)
         along = (range_max / 2) ** 2 * np.outer(unit, unit)
-        return unit * range_max, scale**2 * across @ cov @ across + along
+        return unit * range_max, scale**2 * across @ cov @ across + self.spot_offset**2 * across + along
 
     def _start(self, position: Vec, cov: Vec) -> tuple[Vec, Vec]:
         """State and covariance of a filter started at ``position`` (covariance ``cov``), at rest
@@ -184,13 +188,19 @@ class NeighbourMemory:
                      bearing: bool) -> tuple[Vec, Vec, Vec]:
         """Innovation ``y``, its model ``H`` and noise ``R`` of an estimate against ``m``: the
         position (3 rows), or for a bearing the residual across the ray (2 rows, in a basis
-        orthogonal to it: the distance along the ray is unobserved)."""
+        orthogonal to it: the distance along the ray is unobserved). A bearing's spread across
+        the ray is the decoder's angular spread taken at the filter's range, not at the
+        decoder's default range, plus ``spot_offset`` (the spot is an LED, not the vehicle's
+        centre): trusted at the wrong range, bearings taken over the observer's own motion
+        triangulate a range the spot never gave."""
         if bearing:
             unit = _unit(rel)
             e = np.linalg.svd(np.eye(3) - np.outer(unit, unit))[0][:, :2]
             h = np.zeros((2, 6))
             h[:, :3] = e.T
-            return -e.T @ (m.x[:3] - own), h, e.T @ cov @ e
+            scale = float(np.linalg.norm(m.x[:3] - own)) / max(float(np.linalg.norm(rel)), 1e-9)
+            noise = scale**2 * e.T @ cov @ e + self.spot_offset**2 * np.eye(2)
+            return -e.T @ (m.x[:3] - own), h, noise
         return own + rel - m.x[:3], np.hstack([np.eye(3), np.zeros((3, 3))]), cov
 
     def _distance(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec, bearing: bool) -> float:
@@ -257,8 +267,17 @@ class NeighbourMemory:
         y, h, noise = self._measurement(m, own, rel, cov, bearing)
         s = h @ m.P @ h.T + noise
         gain = np.linalg.solve(s, h @ m.P).T  # K = P H^T S^-1 (S symmetric)
+        if bearing:
+            # Range is unobservable from bearings while observer and vehicle move at constant
+            # velocity (bearing-only tracking needs an observer manoeuvre): the optimal gain would
+            # still move the range along its correlations, and it pulls it in. The update corrects
+            # position and velocity across the ray only (a consider, or Schmidt, update).
+            unit = _unit(rel)
+            across = np.eye(3) - np.outer(unit, unit)
+            gain = np.vstack([across @ gain[:3], across @ gain[3:]])
         m.x = m.x + gain @ y  # KF measurement update
-        m.P = (np.eye(6) - gain @ h) @ m.P
+        i_kh = np.eye(6) - gain @ h
+        m.P = i_kh @ m.P @ i_kh.T + gain @ noise @ gain.T  # Joseph form: right for any gain
         m.P = (m.P + m.P.T) / 2
         speed = float(np.linalg.norm(m.x[3:]))
         if speed > self.v_max:  # a vehicle no faster than its top speed (state constraint)
@@ -296,6 +315,9 @@ class UvdarRenderSensing(UvdarModelSensing):
 
     def __init__(self, sc_, channel, rng: np.random.Generator, control_dt: float) -> None:
         super().__init__(sc_, channel, rng, control_dt)
+        # Neighbour velocities are finite differences (3.5) of what NeighbourMemory hands on,
+        # its filtered tracks; ``tracking: kalman`` filters the fitted sensor's raw estimates.
+        self.trackers = None
         n = sc_.spec.swarm.count
         codes = load_codes(bit_rate=FPS)
         if n > len(CodeBook(codes).identities):
@@ -330,11 +352,13 @@ class UvdarRenderSensing(UvdarModelSensing):
             self.decoders.append([UvdarDecoder(cam.model, layout, codes, FPS, params, photometry=photometry)
                                   for cam in rig])
         hold = sc_.spec.uvdar_hold
-        self.memory = [NeighbourMemory(hold, sc_.spec.swarm.limits.v_max) for _ in range(n)]
+        offset = float(np.max(np.linalg.norm(layout.position, axis=1)))  # farthest LED from the centre
+        self.memory = [NeighbourMemory(hold, sc_.spec.swarm.limits.v_max, spot_offset=offset)
+                       for _ in range(n)]
         # The predator as estimated (margin 0): Active mode starts when the estimate is within
         # d_E1 (4.4.1), not a standard deviation before.
-        self.predator_memory = [NeighbourMemory(hold, sc_.spec.predator.limits.v_max, margin=0.0)
-                                for _ in range(n)]
+        self.predator_memory = [NeighbourMemory(hold, sc_.spec.predator.limits.v_max, margin=0.0,
+                                                spot_offset=offset) for _ in range(n)]
         self.was_active = np.zeros(n, dtype=bool)
         self.t_rendered = -np.inf
         self.timing = {"render_s": 0.0, "decode_s": 0.0, "frames": 0}  # where the time goes

@@ -27,3 +27,13 @@ predator:
     centre:
       speed: 3.0
   seen_by: all
+# Beyond the thesis: the braking term (controller.params.BrakingParams). With UVDAR in the loop,
+# MAV pairs localised to 0.1-0.3 m closed at 3-4 m/s and met: the thesis' Separation (2.10)-(2.13)
+# decelerates by at most 0.7 m/s^2 from 5 m to 2 m (benchmarks/discussion.md).
+# It reads closing speeds from neighbours' velocities, so these are Kalman-filtered
+# (controller.tracking) under --sensing model too: finite differences of UVDAR positions (3.5)
+# at 10 Hz are noise of metres per second that the term would brake on (render sensing filters
+# its own). `params_override: {braking: null}` and `tracking: none` fly the thesis' controller.
+tracking: kalman
+params_override:
+  braking: {}

@@ -23,6 +23,10 @@ def _cov(rel, range_std, bearing_std=0.01):
     return across * (np.eye(3) - np.outer(u, u)) + range_std**2 * np.outer(u, u)
 
 
+def _unit(v):
+    return np.asarray(v, float) / np.linalg.norm(v)
+
+
 def _single_spot(rel):
     """What the decoder gives for one LED spot: its bearing at the default 8 m, 6 m spread."""
     rel = 8.0 * np.asarray(rel, float) / np.linalg.norm(rel)
@@ -92,6 +96,28 @@ def test_a_track_beyond_the_brightness_bound_is_drawn_onto_it():
     assert np.linalg.norm(memory.predicted(4, 0.1, OWN)) == pytest.approx(5.0)
     memory.observe(4, 0.2, OWN, *_single_spot(rel), False, range_max=9.0)  # a looser bound: no pull
     assert np.linalg.norm(memory.predicted(4, 0.2, OWN)) == pytest.approx(5.0, abs=0.1)
+
+
+def test_bearings_from_a_moving_observer_do_not_pull_a_far_track_in():
+    """A vehicle 20 m away, seen as one spot only, whose brightness bounds it at 24 m; the observer
+    flies across the line of sight at 2 m/s, and the spot is one LED or another, up to 0.245 m off
+    the centre. A full Kalman update on these bearings drew the range in to 4 m in 2 s (range is
+    unobservable from bearings without an observer manoeuvre; in the closed loop a predator's
+    track fell from 23 m to 11 m in 0.3 s while it was 20 m away). Updated across the ray only,
+    the range stays between the truth and the bound, and the across-ray error within the LEDs'
+    offset."""
+    rng = np.random.default_rng(3)
+    target = np.array([20.0, 0.0, 0.0])
+    memory = NeighbourMemory(hold=1.0, v_max=3.0, spot_offset=0.245)
+    for k in range(21):
+        t = 0.1 * k
+        own = np.array([0.0, 2.0 * t, 0.0])
+        led = target + np.array([0.0, rng.choice([-0.245, 0.245]), 0.0])
+        memory.observe(7, t, own, *_single_spot(led - own), False, range_max=24.0)
+        rel, true = memory.predicted(7, t, own), target - own
+        assert np.linalg.norm(true) - 0.5 <= np.linalg.norm(rel) <= 24.0 + 1e-9
+        bearing_error = np.arccos(np.clip(_unit(rel) @ _unit(true), -1.0, 1.0))
+        assert bearing_error * np.linalg.norm(true) <= 0.5
 
 
 def test_lost_neighbours_are_predicted_for_hold_seconds_then_forgotten():
