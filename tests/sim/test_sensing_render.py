@@ -187,3 +187,27 @@ def test_render_sensing_all_escaping_at_once_keeps_the_swarm_apart():
     assert m["t_e"] is not None
     assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
     assert m["min_dist_agents"] > 1.0
+
+
+@pytest.mark.slow
+def test_render_sensing_passive_mavs_rejoining_do_not_meet():
+    """Table A.2 (one MAV sees the predator by states sharing, no communication), seed 6: two
+    MAVs in Passive mode rejoin head-on 20 s after the escape, each localising the other to
+    0.1 m, closing at 3.7 m/s. The thesis' Separation (2.10)-(2.13) alone let them meet (0.49 m
+    apart); the scenario's braking term keeps them 2.3 m apart."""
+    data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-onestates-nocomm.yaml").read_text())
+    data.update(duration=39.0)
+    m = compute(Simulation(parse(data), seed=6).run())
+    assert m["t_e"] is not None
+    assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    assert m["min_dist_agents"] > 1.5
+
+
+def test_render_sensing_differences_its_own_tracks_under_tracking_kalman():
+    """``tracking: kalman`` filters the fitted sensor's raw estimates; render sensing hands on
+    filtered tracks already (a second filter keyed by its pseudo identities crashed)."""
+    data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-one-nocomm.yaml").read_text())
+    data.update(tracking="kalman")
+    assert Simulation(parse(data), seed=0).sensing.trackers is None
+    data.update(sensing="model")
+    assert Simulation(parse(data), seed=0).sensing.trackers is not None
