@@ -159,6 +159,9 @@ class SimScenarioSpec(Strict):
     # --sensing render: a spot's brightness bounds its range (uvdar.pose.Photometry, calibrated
     # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis).
     uvdar_photometry: bool = True
+    # --sensing render and model: the UV camera rig (uvdar.camera.named_rig); "left-right" is
+    # the thesis' two fisheyes, "left-right-back" adds a back camera (beyond the thesis)
+    uvdar_rig: Literal["left-right", "left-right-back"] = "left-right"
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5

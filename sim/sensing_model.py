@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from controller.swarm import ACTIVE, Padded, SwarmObservation
 from sim.engine import StatesSharing, WorldState
 from synth_data import occlusion
-from uvdar.camera import default_rig
+from uvdar.camera import named_rig
 
 MODEL_FILE = Path(__file__).resolve().parent / "data" / "uvdar_model.json"
 HUB_RADIUS = 0.15  # m, the part of a MAV that hides what is behind it
@@ -76,7 +76,7 @@ class UvdarModelSensing(StatesSharing):
         super().__init__(sc, channel, rng, control_dt)
         self.model = UvdarModel.load(noise_scale=sc.spec.uvdar_noise_scale)
         self.r_sense = self.model.max_range
-        self.rig = default_rig()
+        self.rig = named_rig(sc.spec.uvdar_rig)
         self.control_dt = control_dt
         self.prev: dict[tuple[int, int], tuple[float, Vec]] = {}
         self.active_since = np.full(sc.spec.swarm.count, np.inf)  # s, when each MAV turned Active

@@ -1,6 +1,7 @@
 """``--sensing render``: the real UVDAR pipeline in the closed loop.
 
-Every MAV carries the default rig (two UV fisheyes, left and right). At each control
+Every MAV carries the scenario's rig (``uvdar_rig``; the thesis' two UV fisheyes facing left
+and right by default, or a third facing back). At each control
 step the frames of the last control period are rendered at 60 Hz by the analytic
 renderer from the recorded motion of all vehicles, decoded by ``UvdarDecoder`` per
 camera, and the rig's cameras fused (``fuse_rig``) into body-frame (here world-aligned:
@@ -27,7 +28,7 @@ from sim.sensing_model import UvdarModelSensing
 from synth_data import scene as sc
 from synth_data.analytic import AnalyticRenderer, SensorParams
 from synth_data.photometry import calibrate_photometry
-from uvdar.camera import default_rig
+from uvdar.camera import default_rig, named_rig
 from uvdar.decode import DecoderParams, UvdarDecoder, fuse_rig
 from uvdar.markers import CodeBook, generate_codes, load_codes, load_layout
 from uvdar.pose import Photometry
@@ -330,7 +331,7 @@ class UvdarRenderSensing(UvdarModelSensing):
         self.history = History()
         obstacles = make_world(sc_)
         layout = load_layout()
-        rig = default_rig()
+        rig = named_rig(sc_.spec.uvdar_rig)
         self.rig = rig
         self.scenes, self.renderers, self.decoders = [], [], []
         photometry = _photometry(SensorParams()) if sc_.spec.uvdar_photometry else None

@@ -211,3 +211,13 @@ def test_render_sensing_differences_its_own_tracks_under_tracking_kalman():
     assert Simulation(parse(data), seed=0).sensing.trackers is None
     data.update(sensing="model")
     assert Simulation(parse(data), seed=0).sensing.trackers is not None
+
+
+def test_the_scenario_picks_the_rig_of_both_uvdar_sensings():
+    data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-one-nocomm.yaml").read_text())
+    data.update(uvdar_rig="left-right-back")
+    render = Simulation(parse(data), seed=0).sensing
+    assert [c.name for c in render.rig] == ["left", "right", "back"]
+    assert all(len(d) == 3 and len(r) == 3 for d, r in zip(render.decoders, render.renderers))
+    data.update(sensing="model")
+    assert len(Simulation(parse(data), seed=0).sensing.rig) == 3

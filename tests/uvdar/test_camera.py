@@ -7,7 +7,15 @@ import cv2
 import numpy as np
 import pytest
 
-from uvdar.camera import FisheyeCamera, OCamCamera, PinholeCamera, default_rig, default_uv_camera, load
+from uvdar.camera import (
+    FisheyeCamera,
+    OCamCamera,
+    PinholeCamera,
+    default_rig,
+    default_uv_camera,
+    load,
+    named_rig,
+)
 
 K = np.array([[420.0, 0.0, 376.0], [0.0, 415.0, 240.0], [0.0, 0.0, 1.0]])
 PLUMB_BOB = np.array([-0.28, 0.09, 0.001, -0.0005, -0.012])
@@ -155,3 +163,27 @@ def test_default_rig_faces_left_and_right():
     assert fwd[0] > 0  # forward is image-right for the left camera
     up = rig["left"].body_to_camera([[0.0, 5.0, 2.0]])[0]
     assert up[1] < 0  # up is image-up
+
+
+def _blind_azimuths(rig, distance=10.0, step=0.5):
+    """Azimuths (deg, level) at ``distance`` m where no camera of ``rig`` images the point."""
+    az = np.arange(-180.0, 180.0, step)
+    pts = distance * np.stack([np.cos(np.radians(az)), np.sin(np.radians(az)), np.zeros_like(az)], axis=1)
+    seen = np.zeros(len(az), dtype=bool)
+    for cam in rig:
+        seen |= np.isfinite(cam.model.project(cam.body_to_camera(pts))[:, 0])
+    return az[~seen]
+
+
+def test_the_two_fisheye_rig_is_blind_ahead_and_behind_and_a_back_camera_closes_behind():
+    """The real calibration's principal point lies off the image centre: each fisheye images
+    173.3 deg across, so the thesis' two leave a wedge ahead and one behind; the three-camera
+    rig (a fisheye facing back) leaves only the one ahead."""
+    two = _blind_azimuths(named_rig("left-right"))
+    assert np.any(np.abs(two) < 7.0) and np.any(np.abs(two) > 173.0)
+    assert len(two) * 0.5 <= 16.0
+    three = _blind_azimuths(named_rig("left-right-back"))
+    assert len(three) and np.all(np.abs(three) < 7.0)
+    assert [c.name for c in named_rig("left-right-back")] == ["left", "right", "back"]
+    with pytest.raises(ValueError, match="unknown rig"):
+        named_rig("left-back")

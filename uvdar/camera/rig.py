@@ -21,6 +21,9 @@ Vec = NDArray[np.float64]
 R_LEFT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 # Camera facing body -y (right): optical axis -y, image right = backward, image down = -z.
 R_RIGHT = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
+# Camera facing body -x (back): optical axis -x, image right = body left (+y), image down = -z.
+R_BACK = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+RIGS = ("left-right", "left-right-back")
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,3 +84,18 @@ def default_rig(model: CameraModel | None = None, offset: float = 0.1) -> Camera
         MountedCamera("left", cam, R_LEFT, [0.0, offset, 0.0]),
         MountedCamera("right", cam, R_RIGHT, [0.0, -offset, 0.0]),
     ))
+
+
+def named_rig(name: str, model: CameraModel | None = None, offset: float = 0.1) -> CameraRig:
+    """A rig by name (``RIGS``): ``left-right`` is ``default_rig``; ``left-right-back`` adds a
+    third fisheye facing backwards, ``offset`` m behind the centre, as on the real UVDAR's
+    three-camera MAVs. With the real calibration each fisheye sees 173.3 deg across (its
+    principal point lies off the image centre), so two leave 13.4 deg blind ahead and behind;
+    the back camera closes the wedge behind."""
+    if name not in RIGS:
+        raise ValueError(f"unknown rig '{name}': expected one of {', '.join(RIGS)}")
+    rig = default_rig(model, offset)
+    if name == "left-right":
+        return rig
+    cam = model if model is not None else default_uv_camera()
+    return CameraRig(rig.cameras + (MountedCamera("back", cam, R_BACK, [-offset, 0.0, 0.0]),))
