@@ -79,6 +79,12 @@ def _unit(v: Vec) -> Vec:
     return v / max(float(np.linalg.norm(v)), 1e-9)
 
 
+def _across(rel: Vec) -> Vec:
+    """Projector onto the plane across the ray of ``rel``."""
+    unit = _unit(rel)
+    return np.eye(3) - np.outer(unit, unit)
+
+
 def range_std(rel: Vec, cov: Vec) -> float:
     """Standard deviation (m) of an estimate's range: of ``cov`` along the bearing of ``rel``."""
     unit = _unit(rel)
@@ -168,7 +174,7 @@ class NeighbourMemory:
         position there, and a covariance of standard deviation ``range_max``/2 along the ray and
         the bearing's spread across it at that range, plus ``spot_offset``."""
         unit = _unit(rel)
-        across = np.eye(3) - np.outer(unit, unit)
+        across = _across(rel)
         scale = range_max / max(float(np.linalg.norm(rel)), 1e-9)
         along = (range_max / 2) ** 2 * np.outer(unit, unit)
         return unit * range_max, scale**2 * across @ cov @ across + self.spot_offset**2 * across + along
@@ -195,8 +201,7 @@ class NeighbourMemory:
         centre): trusted at the wrong range, bearings taken over the observer's own motion
         triangulate a range the spot never gave."""
         if bearing:
-            unit = _unit(rel)
-            e = np.linalg.svd(np.eye(3) - np.outer(unit, unit))[0][:, :2]
+            e = np.linalg.svd(_across(rel))[0][:, :2]
             h = np.zeros((2, 6))
             h[:, :3] = e.T
             scale = float(np.linalg.norm(m.x[:3] - own)) / max(float(np.linalg.norm(rel)), 1e-9)
@@ -273,8 +278,7 @@ class NeighbourMemory:
             # velocity (bearing-only tracking needs an observer manoeuvre): the optimal gain would
             # still move the range along its correlations, and it pulls it in. The update corrects
             # position and velocity across the ray only (a consider, or Schmidt, update).
-            unit = _unit(rel)
-            across = np.eye(3) - np.outer(unit, unit)
+            across = _across(rel)
             gain = np.vstack([across @ gain[:3], across @ gain[3:]])
         m.x = m.x + gain @ y  # KF measurement update
         i_kh = np.eye(6) - gain @ h

@@ -176,16 +176,22 @@ def test_an_unnamed_escaping_vehicle_is_the_remembered_one_that_fits():
     assert memory.associate(0.2, OWN, [_single_spot([0.05, 1.0, 0.0])], exclude=set()) == [0]
 
 
+def _escape_without_contact(name: str, seed: int, duration: float) -> dict:
+    """Metrics of built-in ``name`` run for ``duration`` s, asserted to escape without contacts."""
+    data = yaml.safe_load((BUILTIN_DIR / f"{name}.yaml").read_text())
+    data.update(duration=duration)
+    m = compute(Simulation(parse(data), seed=seed).run())
+    assert m["t_e"] is not None
+    assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    return m
+
+
 @pytest.mark.slow
 def test_render_sensing_all_escaping_at_once_keeps_the_swarm_apart():
     """All four MAVs see the predator and escape together, showing the one shared active-mode
     code: the decoder tells them apart, and nobody collides (this seed collided while the
     decoder merged them into one estimate)."""
-    data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-all-comm.yaml").read_text())
-    data.update(duration=24.0)
-    m = compute(Simulation(parse(data), seed=0).run())
-    assert m["t_e"] is not None
-    assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    m = _escape_without_contact("four-uvdar-all-comm", seed=0, duration=24.0)
     assert m["min_dist_agents"] > 1.0
 
 
@@ -195,11 +201,7 @@ def test_render_sensing_passive_mavs_rejoining_do_not_meet():
     MAVs in Passive mode rejoin head-on 20 s after the escape, each localising the other to
     0.1 m, closing at 3.7 m/s. The thesis' Separation (2.10)-(2.13) alone let them meet (0.49 m
     apart); the scenario's braking term keeps them 2.3 m apart."""
-    data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-onestates-nocomm.yaml").read_text())
-    data.update(duration=39.0)
-    m = compute(Simulation(parse(data), seed=6).run())
-    assert m["t_e"] is not None
-    assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    m = _escape_without_contact("four-uvdar-onestates-nocomm", seed=6, duration=39.0)
     assert m["min_dist_agents"] > 1.5
 
 
