@@ -5,7 +5,7 @@ predator flying to its centre, no obstacles, for a few simulated seconds, at 50 
 and 10 Hz control; neighbours come from a scipy cKDTree (at most 64 per MAV). Also times
 the built-in ``matlab-50`` scenario (50 MAVs between trees, 40 s) end to end.
 
-With ``--sensing render`` (every MAV's two UV cameras rendered at 60 Hz and decoded), it
+With ``--sensing render`` (every MAV's three UV cameras rendered at 60 Hz and decoded), it
 reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10, 30 and 100 MAVs
 (beyond 26, the most the real Manchester code set tells apart, generated 20-bit codes), how
 the time splits into rendering, decoding and the rest (control, physics).
@@ -52,6 +52,7 @@ def render_run(n: int, duration: float) -> dict:
     """``--sensing render`` with ``n`` MAVs: real time factor and where the time goes."""
     data = {
         "name": f"bench-render-{n}", "duration": duration, "params": "gazebo-4-uvdar", "sensing": "render",
+        "uvdar_rig": "left-right-back",  # the 4-MAV UVDAR scenarios' rig
         "swarm": {"count": n, "formation": "grid", "spacing": 5.0, "centre": [0.0, 0.0, 5.0],
                   "formation_yaw": 22.5},
         "predator": {"start": [39.0, 22.5, 5.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 3.0}}},
@@ -84,8 +85,10 @@ def main(argv: list[str] | None = None) -> int:
                                             else [(4, 3.0), (10, 1.0), (30, 0.3)])]
     render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     render4["sensing"] = "render"
+    thesis_rig = dict(render4, uvdar_rig="left-right")  # the thesis' two fisheyes
     result = {"scaling": rows, "matlab_50": matlab, "four_uvdar_one_nocomm_model": uvdar4,
-              "four_uvdar_one_nocomm_render": timed(parse(render4)), "render_scaling": render,
+              "four_uvdar_one_nocomm_render": timed(parse(render4)),
+              "four_uvdar_one_nocomm_render_two_cameras": timed(parse(thesis_rig)), "render_scaling": render,
               "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "
                               "generated 20-bit codes of cyclic Hamming distance 3",
               "quick": args.quick}

@@ -9,9 +9,9 @@ so the runs land in ``--work`` and an interrupted study resumes.
   collisions and escape rate, beside the thesis' numbers. The UVDAR scenarios run the
   fitted UVDAR sensor model there (``--sensing model``); the 4-MAV UVDAR tables (5.5-5.8,
   A.1, A.2) run again with full render in the loop, their default (``chapter5_render``),
-  and once more with the thesis' forces alone (``chapter5_render_thesis``: without the
-  braking term beyond the thesis, ``controller.params.BrakingParams``, that these scenarios
-  add).
+  and once more with the thesis' forces and rig (``chapter5_render_thesis``: without the
+  braking term, ``controller.params.BrakingParams``, and the third fisheye facing back that
+  these scenarios add beyond the thesis).
 - The thesis' comparisons: escape against Boids alone, with against without
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
@@ -158,9 +158,10 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
     return rows
 
 
-# Overrides that fly the thesis' controller in the 4-MAV UVDAR scenarios, which add the braking
-# term (controller.params.BrakingParams) and Kalman-filtered neighbour velocities.
-THESIS_FORCES = (("params_override.braking", None),)
+# Overrides that fly the thesis' controller and rig in the 4-MAV UVDAR scenarios, which add the
+# braking term (controller.params.BrakingParams), Kalman-filtered neighbour velocities and a
+# third fisheye facing back.
+THESIS_FORCES = (("params_override.braking", None), ("uvdar_rig", "left-right"))
 THESIS_CONTROLLER = THESIS_FORCES + (("tracking", "none"),)
 
 
@@ -246,8 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
     study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
     study["chapter5_render_seeds"] = render_seeds
-    # The same runs with the thesis' forces alone: without the scenarios' braking term
-    # (controller.params.BrakingParams, beyond the thesis).
+    # The same runs with the thesis' forces and rig: without the scenarios' braking term
+    # (controller.params.BrakingParams) and back camera, both beyond the thesis.
     ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES) for t in ch5r]
     res_t = run_sweep(ch5t, args.work / "chapter5_render_thesis", workers=args.workers)
     study["chapter5_render_thesis"] = side_by_side(res_t, RENDER_TABLES)

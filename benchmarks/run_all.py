@@ -146,10 +146,10 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         if study.get("chapter5_render_thesis"):
             lines += [
                 "",
-                "The same render runs with the thesis' forces alone (`params_override: {braking: "
-                "null}`; the 4-MAV UVDAR scenarios add the braking term beyond the thesis, "
-                "`controller.params.BrakingParams`: a neighbour closed on faster than a 1 m/s^2 "
-                "braking curve allows is pushed away):",
+                "The same render runs with the thesis' forces and rig (`params_override: {braking: "
+                "null}`, `uvdar_rig: left-right`; the 4-MAV UVDAR scenarios add, beyond the thesis, "
+                "the braking term `controller.params.BrakingParams`, which pushes away a neighbour "
+                "closed on faster than a 1 m/s^2 braking curve allows, and a third fisheye facing back):",
                 "",
             ]
             lines += _chapter5_table(study["chapter5_render_thesis"])
@@ -171,7 +171,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         for name, title in (
             ("comm_loss", "Communication loss"),
             ("predator_speed", "Predator speed"),
-            ("swarm_size", "Swarm size with UVDAR (model) sensing, the thesis' controller"),
+            ("swarm_size", "Swarm size with UVDAR (model) sensing, the thesis' controller and rig"),
             ("sensing_model_vs_render", "UVDAR sensor model against full render in the loop"),
             ("render_memory", "Render sensing without (0, the thesis) and with the neighbour memory [s]"),
             ("render_photometry", "Render sensing without (thesis) and with a brightness bound on range"),
@@ -333,7 +333,10 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "",
             f"matlab-50: {sm['matlab_50']['real_time_factor']:.0f}x; four-uvdar-one-nocomm: "
             f"{sm['four_uvdar_one_nocomm_model']['real_time_factor']:.0f}x with the sensor model, "
-            f"{sm['four_uvdar_one_nocomm_render']['real_time_factor']:.2f}x with render sensing.",
+            f"{sm['four_uvdar_one_nocomm_render']['real_time_factor']:.2f}x with render sensing"
+            + (f" ({sm['four_uvdar_one_nocomm_render_two_cameras']['real_time_factor']:.2f}x with the "
+               "thesis' two fisheyes)" if "four_uvdar_one_nocomm_render_two_cameras" in sm else "")
+            + " (one core).",
             "",
             "| render sensing, MAVs | real time factor | render [s] | decode [s] | control and rest [s] |",
             "|---|---|---|---|---|",

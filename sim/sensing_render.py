@@ -46,6 +46,7 @@ class History:
         self.t: list[float] = []
         self.p: list[Vec] = []
         self.keep = keep
+        self._last: tuple[bytes, Vec] | None = None  # the last query: every vehicle of every rig asks it
 
     def record(self, t: float, positions: Vec) -> None:
         self.t.append(t)
@@ -53,16 +54,23 @@ class History:
         while self.t and self.t[0] < t - self.keep:
             self.t.pop(0)
             self.p.pop(0)
+        self._last = None
 
     def at(self, times: Vec) -> Vec:
         """Positions ``(T, N+1, 3)`` at ``times``, interpolated between records."""
+        key = np.asarray(times, dtype=np.float64).tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
         tt = np.asarray(self.t)
         pp = np.stack(self.p)
         k = np.clip(np.searchsorted(tt, times) - 1, 0, len(tt) - 1)
         k1 = np.minimum(k + 1, len(tt) - 1)
         span = np.maximum(tt[k1] - tt[k], 1e-9)
         w = np.clip((times - tt[k]) / span, 0.0, 1.0)[:, None, None]
-        return pp[k] * (1 - w) + pp[k1] * w
+        out = pp[k] * (1 - w) + pp[k1] * w
+        out.flags.writeable = False  # shared by all callers of the same times
+        self._last = (key, out)
+        return out
 
 
 @dataclass
@@ -463,8 +471,10 @@ class UvdarRenderSensing(UvdarModelSensing):
                 t0 = time.perf_counter()
                 frames = renderer.render_batch(frame_times) if len(frame_times) else []
                 t1 = time.perf_counter()
-                for f in frames:
-                    est = decoder.process(f.image, int(round(f.t * FPS)), f.t)
+                for f in frames[:-1]:  # only the last frame's estimates reach the controller
+                    decoder.update(f.image, int(round(f.t * FPS)))
+                if frames:
+                    est = decoder.process(frames[-1].image, int(round(frames[-1].t * FPS)), frames[-1].t)
                 self.timing["render_s"] += t1 - t0
                 self.timing["decode_s"] += time.perf_counter() - t1
                 self.timing["frames"] += len(frames)

@@ -199,7 +199,18 @@ class UvdarDecoder:
         return [labels[i] for i in members]
 
     def process(self, image: NDArray[np.uint8], frame: int, t: float) -> TargetEstimates:
-        """Decode one frame (frames must come in order)."""
+        """Decode one frame (frames must come in order): the targets' estimates at it."""
+        return self._estimate(*self._follow(image, frame), frame, t)
+
+    def update(self, image: NDArray[np.uint8], frame: int) -> None:
+        """Follow the markers of one frame without estimating positions: for the frames of a
+        batch whose estimates nobody reads (the tracks and codes come out as with ``process``)."""
+        self._follow(image, frame)
+
+    def _follow(self, image: NDArray[np.uint8],
+                frame: int) -> tuple[list[Track], NDArray[np.int64], dict[tuple[int, int], list[int]]]:
+        """Detection, tracking, code matching and instance labels of one frame: its tracks,
+        their codes, and the tracks of each (target, instance)."""
         blobs = self.detect(image)
         tracks = self.tracker.update(frame, blobs)
         codes, _ = self.matcher.match([tr.bits for tr in tracks])
@@ -229,6 +240,11 @@ class UvdarDecoder:
             labels = self._instances(tracks, members, frame) if target in shared else [target] * len(members)
             for i, label in zip(members, labels):
                 groups.setdefault((target, label), []).append(i)
+        return tracks, codes, groups
+
+    def _estimate(self, tracks: list[Track], codes: NDArray[np.int64],
+                  groups: dict[tuple[int, int], list[int]], frame: int, t: float) -> TargetEstimates:
+        """Position, covariance and range bound of each (target, instance) of ``groups``."""
         targets, instances, pos, cov, count, shown, brightest = [], [], [], [], [], [], []
         order = [i for _, members in sorted(groups.items()) for i in members]
         all_bearings = (self.camera.unproject(np.array([tracks[i].predict(frame) for i in order]))

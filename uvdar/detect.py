@@ -89,30 +89,42 @@ def _background(img: NDArray[np.uint8]) -> float:
 
 def _sparse_components(us: NDArray[np.int64], vs: NDArray[np.int64],
                        width: int) -> tuple[int, NDArray[np.int64]]:
-    """8-connected components of a sparse set of pixels: (count, label per pixel, 0-based).
+    """8-connected components of a sparse set of pixels: (count, label per pixel, 0-based,
+    numbered in raster order of each component's first pixel).
 
-    Bright pixels are few in a UV frame, so linking each to its forward neighbours by a
-    sorted search beats labelling the whole frame."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
+    Bright pixels are few in a UV frame, so labelling them beats labelling the whole frame:
+    pixels in raster order make horizontal runs; runs linked through their pixels' three
+    lower neighbours (a sorted search) take the least run index along the links, with
+    pointer jumping, until nothing changes (a few rounds: blobs are a few rows tall)."""
     key = vs.astype(np.int64) * (width + 2) + us
     order = np.argsort(key)
     key_sorted = key[order]
     n = len(key)
-    rows, cols = [], []
-    for off in (1, width + 1, width + 2, width + 3):  # right, down-left, down, down-right
+    starts = np.ones(n, dtype=bool)
+    starts[1:] = key_sorted[1:] != key_sorted[:-1] + 1  # right neighbours share a run
+    run = np.cumsum(starts) - 1
+    a, b = [], []
+    for off in (width + 1, width + 2, width + 3):  # down-left, down, down-right
         target = key_sorted + off
-        pos = np.clip(np.searchsorted(key_sorted, target), 0, n - 1)
+        pos = np.minimum(np.searchsorted(key_sorted, target), n - 1)
         hit = key_sorted[pos] == target
-        rows.append(np.nonzero(hit)[0])
-        cols.append(pos[hit])
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
-    count, lab_sorted = connected_components(graph, directed=False)
+        a.append(run[hit])
+        b.append(run[pos[hit]])
+    up, down = np.concatenate(a), np.concatenate(b)
+    lab = np.arange(int(run[-1]) + 1 if n else 0)
+    while len(up):
+        low = np.minimum(lab[up], lab[down])
+        new = lab.copy()
+        np.minimum.at(new, up, low)
+        np.minimum.at(new, down, low)
+        new = new[new]  # pointer jumping
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    roots, comp = np.unique(lab, return_inverse=True)  # the least run of each: raster order
     labels = np.empty(n, dtype=np.int64)
-    labels[order] = lab_sorted
-    return count, labels
+    labels[order] = comp[run]
+    return len(roots), labels
 
 
 def detect_blobs(image: NDArray[np.uint8], threshold: int = 50, max_area: int = 400,

@@ -37,3 +37,8 @@ predator:
 tracking: kalman
 params_override:
   braking: {}
+# Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side
+# fisheyes leave a 13 deg wedge ahead and behind where neither images a MAV: a head-on pass
+# inside it met at 0.6 m in render sensing (A.1 seed 5; benchmarks/discussion.md).
+# `uvdar_rig: left-right` is the thesis' rig.
+uvdar_rig: left-right-back

@@ -9,7 +9,7 @@ import yaml
 from sim.engine import Simulation
 from sim.metrics import compute
 from sim.scenario import BUILTIN_DIR, parse
-from sim.sensing_render import MAX_RANGE_STD, NeighbourMemory, range_std
+from sim.sensing_render import MAX_RANGE_STD, History, NeighbourMemory, range_std
 
 OWN = np.zeros(3)
 
@@ -200,9 +200,38 @@ def test_render_sensing_passive_mavs_rejoining_do_not_meet():
     """Table A.2 (one MAV sees the predator by states sharing, no communication), seed 6: two
     MAVs in Passive mode rejoin head-on 20 s after the escape, each localising the other to
     0.1 m, closing at 3.7 m/s. The thesis' Separation (2.10)-(2.13) alone let them meet (0.49 m
-    apart); the scenario's braking term keeps them 2.3 m apart."""
+    apart); the scenario's braking term kept them 2.3 m apart with the thesis' two fisheyes,
+    1.6 m with the scenario's three (the runs part from the escape on)."""
     m = _escape_without_contact("four-uvdar-onestates-nocomm", seed=6, duration=39.0)
     assert m["min_dist_agents"] > 1.5
+
+
+@pytest.mark.slow
+def test_render_sensing_head_on_pass_is_seen_by_the_back_camera():
+    """Table A.1 seed 5: two Active MAVs pass head-on, each 3-5 deg inside the 13 deg wedge
+    ahead and behind where neither side fisheye images the other; with the thesis' rig they
+    met (0.60 m apart). The scenarios' third fisheye facing back sees the MAV behind:
+    3.05 m apart."""
+    m = _escape_without_contact("four-uvdar-onestates-comm", seed=5, duration=40.0)
+    assert m["min_dist_agents"] > 1.5
+
+
+def test_history_interpolates_and_answers_a_repeated_query_from_the_last_records():
+    """Every renderer of every MAV asks the history for the same frame times: the answer is
+    kept until the next record."""
+    h = History()
+    for k in range(3):
+        h.record(0.1 * k, np.array([[k, 0.0, 0.0], [0.0, 2.0 * k, 0.0]]))
+    times = np.array([0.05, 0.15])
+    first = h.at(times)
+    np.testing.assert_allclose(first[:, 0, 0], [0.5, 1.5])
+    assert h.at(times.copy()) is first
+    h.record(0.3, np.array([[9.0, 0.0, 0.0], [0.0, 9.0, 0.0]]))
+    again = h.at(times)
+    assert again is not first  # computed again from the records
+    np.testing.assert_allclose(again, first)
+    np.testing.assert_allclose(h.at(np.array([0.25]))[0, 0], [5.5, 0.0, 0.0])
+    assert not first.flags.writeable  # shared by every caller: nobody may change it
 
 
 def test_render_sensing_differences_its_own_tracks_under_tracking_kalman():
@@ -217,9 +246,10 @@ def test_render_sensing_differences_its_own_tracks_under_tracking_kalman():
 
 def test_the_scenario_picks_the_rig_of_both_uvdar_sensings():
     data = yaml.safe_load((BUILTIN_DIR / "four-uvdar-one-nocomm.yaml").read_text())
-    data.update(uvdar_rig="left-right-back")
     render = Simulation(parse(data), seed=0).sensing
-    assert [c.name for c in render.rig] == ["left", "right", "back"]
+    assert [c.name for c in render.rig] == ["left", "right", "back"]  # the 4-MAV scenarios' rig
     assert all(len(d) == 3 and len(r) == 3 for d, r in zip(render.decoders, render.renderers))
+    data.update(uvdar_rig="left-right")  # the thesis' rig
+    assert [c.name for c in Simulation(parse(data), seed=0).sensing.rig] == ["left", "right"]
     data.update(sensing="model")
-    assert len(Simulation(parse(data), seed=0).sensing.rig) == 3
+    assert len(Simulation(parse(data), seed=0).sensing.rig) == 2

@@ -53,6 +53,32 @@ def test_detectors_agree_with_truth_on_rendered_frames():
     assert len(gaps) > 100 and np.median(gaps) < 0.3
 
 
+def test_sparse_components_label_as_a_graph_search_does():
+    """The run-based labelling of bright pixels against scipy's connected components of the
+    8-neighbour graph: the same components, numbered the same (raster order of their first
+    pixel), from sparse dots to dense noise and large blobs."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from uvdar.detect import _sparse_components
+
+    rng = np.random.default_rng(0)
+    for density in (0.01, 0.05, 0.2, 0.45, 0.7):
+        img = rng.random((40, 60)) < density
+        img[5:15, 10:25] = True  # a blob ten rows tall
+        vs, us = np.nonzero(img)
+        shuffle = rng.permutation(len(us))
+        us, vs = us[shuffle].astype(np.int64), vs[shuffle].astype(np.int64)
+        near = (np.abs(us[:, None] - us[None]) <= 1) & (np.abs(vs[:, None] - vs[None]) <= 1)
+        count, labels = connected_components(coo_matrix(near), directed=False)
+        first = np.full(count, np.inf)  # raster index of each component's first pixel
+        np.minimum.at(first, labels, vs * 60 + us)
+        expected = np.argsort(np.argsort(first))[labels]
+        n, found = _sparse_components(us, vs, 60)
+        assert n == count
+        np.testing.assert_array_equal(found, expected)
+
+
 def test_tracks_keep_dark_leds_and_record_their_bits():
     code = np.array([1, 1, 0, 1, 0, 0, 1, 0], bool)
     tracker = MarkerTracker()
@@ -172,9 +198,12 @@ def test_rig_fusion_weights_by_information():
     assert fused.covariance[0, 0, 0] < 0.01
 
 
-def decode_two_escaping(params: DecoderParams) -> tuple[object, np.ndarray]:
+TWO_ESCAPING = [(-2.0, 5.0, 0.0), (2.0, 5.0, 0.0)]  # body frame, m
+
+
+def two_escaping_frames(params: DecoderParams) -> tuple[list, UvdarDecoder]:
     """Two MAVs left of the observer (4 m apart) switch to the shared active-mode code at
-    0.5 s; the left camera's estimates after 1.5 s, and the MAVs' true camera-frame centres."""
+    0.5 s: the left camera's frames over 1.5 s, and a decoder for them."""
     from synth_data import scene as sc
     from uvdar.camera import default_rig
     from uvdar.markers import CodeBook
@@ -183,17 +212,47 @@ def decode_two_escaping(params: DecoderParams) -> tuple[object, np.ndarray]:
     book = CodeBook(codes)
     layout = load_layout()
     rig = default_rig()
-    where = [(-2.0, 5.0, 0.0), (2.0, 5.0, 0.0)]
     targets = tuple(sc.Target(k, sc.Static(p), layout, clock_offset=0.4 / 60, active_from=0.5)
-                    for k, p in enumerate(where))
+                    for k, p in enumerate(TWO_ESCAPING))
     scene = sc.Scene(observer=sc.Static((0.0, 0.0, 0.0)), rig=rig, targets=targets, codebook=book)
     cam = rig["left"]
-    dec = UvdarDecoder(cam.model, layout, codes, 60.0, params)
-    times = np.arange(1, 91) / 60.0
+    frames = AnalyticRenderer(scene, cam, seed=0).render_batch(np.arange(1, 91) / 60.0)
+    return frames, UvdarDecoder(cam.model, layout, codes, 60.0, params)
+
+
+def decode_two_escaping(params: DecoderParams) -> tuple[object, np.ndarray]:
+    """The left camera's estimates of ``two_escaping_frames`` after 1.5 s, and the MAVs' true
+    camera-frame centres."""
+    from uvdar.camera import default_rig
+
+    frames, dec = two_escaping_frames(params)
     est = None
-    for k, f in enumerate(AnalyticRenderer(scene, cam, seed=0).render_batch(times)):
+    for k, f in enumerate(frames):
         est = dec.process(f.image, k, f.t)
-    return est, cam.body_to_camera(np.array(where))
+    return est, default_rig()["left"].body_to_camera(np.array(TWO_ESCAPING))
+
+
+def test_frames_nobody_reads_can_skip_the_estimates():
+    """``update`` follows the markers of a frame without estimating positions (render sensing
+    reads the last frame of each control period only); the frames that are read give the
+    estimates every frame through ``process`` gives, through the code switch and the instance
+    labels of the shared code."""
+    from uvdar.markers import CodeBook
+
+    params = DecoderParams(shared_targets=(CodeBook(load_codes(bit_rate=60.0)).active_target,))
+    frames, every = two_escaping_frames(params)
+    _, some = two_escaping_frames(params)
+    read = 0
+    for k, f in enumerate(frames):
+        full = every.process(f.image, k, f.t)
+        if k % 6 != 5:
+            some.update(f.image, k)
+            continue
+        part = some.process(f.image, k, f.t)
+        read += len(part)
+        for field in ("target", "instance", "position", "covariance", "n_markers", "code", "range_max"):
+            np.testing.assert_array_equal(getattr(part, field), getattr(full, field))
+    assert read >= 20  # both vehicles estimated in most of the 15 frames read
 
 
 def test_vehicles_sharing_the_active_code_are_told_apart():
