@@ -96,10 +96,12 @@ def _sparse_components(us: NDArray[np.int64], vs: NDArray[np.int64],
     pixels in raster order make horizontal runs; runs linked through their pixels' three
     lower neighbours (a sorted search) take the least run index along the links, with
     pointer jumping, until nothing changes (a few rounds: blobs are a few rows tall)."""
+    n = len(us)
+    if n == 0:
+        return 0, np.zeros(0, dtype=np.int64)
     key = vs.astype(np.int64) * (width + 2) + us
     order = np.argsort(key)
     key_sorted = key[order]
-    n = len(key)
     starts = np.ones(n, dtype=bool)
     starts[1:] = key_sorted[1:] != key_sorted[:-1] + 1  # right neighbours share a run
     run = np.cumsum(starts) - 1
@@ -111,7 +113,7 @@ def _sparse_components(us: NDArray[np.int64], vs: NDArray[np.int64],
         a.append(run[hit])
         b.append(run[pos[hit]])
     up, down = np.concatenate(a), np.concatenate(b)
-    lab = np.arange(int(run[-1]) + 1 if n else 0)
+    lab = np.arange(int(run[-1]) + 1)
     while len(up):
         low = np.minimum(lab[up], lab[down])
         new = lab.copy()

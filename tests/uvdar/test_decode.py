@@ -77,6 +77,8 @@ def test_sparse_components_label_as_a_graph_search_does():
         n, found = _sparse_components(us, vs, 60)
         assert n == count
         np.testing.assert_array_equal(found, expected)
+    n, found = _sparse_components(np.zeros(0, np.int64), np.zeros(0, np.int64), 60)
+    assert n == 0 and len(found) == 0
 
 
 def test_tracks_keep_dark_leds_and_record_their_bits():
