@@ -30,3 +30,11 @@ world:
   offset:
   - -30.0
   - -2.0
+# Beyond the thesis, as in the six 4-MAV UVDAR scenarios (their files say why): the braking
+# term with Kalman-filtered neighbour velocities, and a third fisheye facing back. With the
+# thesis' controller and rig, render sensing lost 2 of 3 seeds here: a MAV escaping along the
+# predator's line was pinned against the house, which the predator flies through.
+tracking: kalman
+params_override:
+  braking: {}
+uvdar_rig: left-right-back
