@@ -161,8 +161,8 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
 # Overrides that fly the thesis' controller and rig in the 4-MAV UVDAR scenarios, which add the
 # braking term (controller.params.BrakingParams), Kalman-filtered neighbour velocities and a
 # third fisheye facing back.
-THESIS_FORCES = (("params_override.braking", None), ("uvdar_rig", "left-right"))
-THESIS_CONTROLLER = THESIS_FORCES + (("tracking", "none"),)
+THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-right"))
+THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 
 
 def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None,
@@ -249,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     study["chapter5_render_seeds"] = render_seeds
     # The same runs with the thesis' forces and rig: without the scenarios' braking term
     # (controller.params.BrakingParams) and back camera, both beyond the thesis.
-    ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES) for t in ch5r]
+    ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES_AND_RIG) for t in ch5r]
     res_t = run_sweep(ch5t, args.work / "chapter5_render_thesis", workers=args.workers)
     study["chapter5_render_thesis"] = side_by_side(res_t, RENDER_TABLES)
     few = seeds[: max(3, n // 2)]

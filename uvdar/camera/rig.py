@@ -97,5 +97,5 @@ def named_rig(name: str, model: CameraModel | None = None, offset: float = 0.1) 
     rig = default_rig(model, offset)
     if name == "left-right":
         return rig
-    cam = model if model is not None else default_uv_camera()
-    return CameraRig(rig.cameras + (MountedCamera("back", cam, R_BACK, [-offset, 0.0, 0.0]),))
+    back = MountedCamera("back", rig.cameras[0].model, R_BACK, [-offset, 0.0, 0.0])  # the sides' model
+    return CameraRig(rig.cameras + (back,))
