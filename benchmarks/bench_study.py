@@ -12,6 +12,10 @@ so the runs land in ``--work`` and an interrupted study resumes.
   and once more with the thesis' forces and rig (``chapter5_render_thesis``: without the
   braking term, ``controller.params.BrakingParams``, and the third fisheye facing back that
   these scenarios add beyond the thesis).
+- Section 5.5 over ``--obstacle-seeds`` seeds (default 50) with the sensor model and 10 with
+  render sensing (``obstacles``): the house and the forest, the UVDAR scenarios as shipped, with
+  the thesis' orthogonal obstacle force and with the thesis' controller and rig; the
+  states-sharing ones (the thesis' controller) with and without the escape slide.
 - The thesis' comparisons: escape against Boids alone, with against without
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
@@ -165,6 +169,62 @@ THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-
 THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 
 
+# Section 5.5 over many seeds (the thesis flew one run of each world). The UVDAR obstacle
+# scenarios add the 4-MAV scenarios' braking, filtered velocities and back camera, and let an
+# Active MAV within r_O of an obstacle slide along it with its escape
+# (controller.params.ObstacleParams.slide_escape); the variants take these away. The
+# states-sharing ones fly the thesis' controller.
+THESIS_SLIDE = (("params_override.obstacle.slide_escape", 0.0),)
+OBSTACLE_VARIANTS = {
+    "obstacles-uvdar-house": {"as shipped": (), "thesis' slide": THESIS_SLIDE,
+                              "thesis' controller and rig": THESIS_CONTROLLER + THESIS_SLIDE},
+    "obstacles-states-house": {"as shipped (thesis)": (),
+                               "slide with the escape": (("params_override.obstacle.slide_escape", 0.5),)},
+}
+OBSTACLE_VARIANTS["obstacles-uvdar-forest"] = OBSTACLE_VARIANTS["obstacles-uvdar-house"]
+OBSTACLE_VARIANTS["obstacles-states-forest"] = OBSTACLE_VARIANTS["obstacles-states-house"]
+OBSTACLE_RENDER = ("as shipped", "thesis' controller and rig")  # also run with render sensing
+
+
+def obstacle_summary(results: pd.DataFrame, variant: dict[str, str]) -> list[dict]:
+    """Per scenario and variant (``variant``: task key -> name): runs with each kind of
+    contact, escape rate and the closest approaches."""
+    r = results.assign(variant=results["key"].map(variant))
+    order = {name: k for k, name in enumerate([*OBSTACLE_VARIANTS, *dict.fromkeys(variant.values())])}
+    r = r.sort_values(["scenario", "variant"], key=lambda c: c.map(order))
+    rows = []
+    for (scenario, name), g in r.groupby(["scenario", "variant"], sort=False):
+        row = {"scenario": scenario, "variant": name, "runs": len(g),
+               "escape_rate": float(g["escaped"].mean())}
+        for kind in ("mav_mav", "mav_predator", "mav_obstacle"):
+            row[f"runs_with_{kind}_contact"] = int((g[f"collisions.{kind}"] > 0).sum())
+        for m in ("min_dist_predator", "min_dist_agents", "min_dist_obstacles"):
+            row[m] = {"min": float(g[m].min()), "mean": float(g[m].mean()),
+                      "seed_of_min": int(g.loc[g[m].idxmin(), "seed"])}
+        rows.append(row)
+    return rows
+
+
+def obstacle_study(seeds: list[int], render_seeds: list[int], work: Path, workers: int) -> dict:
+    """Section 5.5's scenarios and their variants over ``seeds`` with the fitted sensor model,
+    the UVDAR ones also over ``render_seeds`` with render sensing."""
+    out = {"seeds": seeds, "render_seeds": render_seeds}
+    for label, render in (("model", False), ("render", True)):
+        variant, todo = {}, []
+        for scenario, variants in OBSTACLE_VARIANTS.items():
+            if render and "uvdar" not in scenario:
+                continue
+            for name, extra in variants.items():
+                if render and name not in OBSTACLE_RENDER:
+                    continue
+                for t in tasks(scenario, render_seeds if render else seeds, render=render, extra=extra):
+                    variant[t.key] = name
+                    todo.append(t)
+        res = run_sweep(todo, work / f"obstacles_{label}", workers=workers)
+        out[label] = obstacle_summary(res, variant)
+    return out
+
+
 def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None,
           render: bool = False, extra: tuple = ()) -> list[Task]:
     """Runs of ``scenario`` over ``seeds`` (and ``key`` over ``values``), with the overrides
@@ -232,6 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="5 seeds and shorter grids")
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--obstacle-seeds", type=int, default=50, help="model runs of each section 5.5 variant")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("runs/study"), help="sweep folders (resumable)")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_study.json"))
@@ -307,6 +368,8 @@ def main(argv: list[str] | None = None) -> int:
                       args.work / name, workers=args.workers)
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}
+    study["obstacles"] = obstacle_study(list(range(5 if args.quick else args.obstacle_seeds)),
+                                        seeds[:1] if args.quick else seeds[:10], args.work, args.workers)
     study["wall_s"] = time.perf_counter() - start
     study["quick"] = args.quick
     write_result(args.out, study)

@@ -93,6 +93,45 @@ def _chapter5_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def _obstacle_tables(obst: dict) -> list[str]:
+    """Section 5.5 over many seeds: one row per scenario and variant, model then render."""
+    lines = [
+        "",
+        "### Section 5.5 (obstacles) over many seeds",
+        "",
+        "The thesis flew one run of each world. Contacts count the runs with at least one; "
+        "distances are each run's closest approach (MAV to predator, MAV to MAV, MAV to "
+        "obstacle surface), their minimum over the runs (seed) and mean. The UVDAR scenarios "
+        "as shipped add, beyond the thesis, the braking term, Kalman-filtered velocities, the "
+        "back camera and `obstacle.slide_escape: 0.5` (an Active MAV within r_O of an obstacle "
+        "slides along `v + 0.5 s F_E`, off the predator's path); \"thesis' slide\" takes the "
+        "last away. Contact: closer than the two radii (0.35 + 0.5 m to the predator, 0.7 m "
+        "between MAVs, 0.35 m to an obstacle).",
+    ]
+    for label, seeds in (("model", obst["seeds"]), ("render", obst["render_seeds"])):
+        sensing = ("Fitted UVDAR sensor model (states sharing for the `obstacles-states-*` scenarios)"
+                   if label == "model" else "Render sensing")
+        lines += [
+            "",
+            f"{sensing}, {len(seeds)} seeds:",
+            "",
+            "| scenario | variant | runs | escape | MAV-MAV | MAV-predator | MAV-obstacle "
+            "| closest to predator [m] | closest pair [m] | closest to obstacle [m] |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in obst[label]:
+            dist = " | ".join(
+                f"{r[m]['min']:.2f} (seed {r[m]['seed_of_min']}), mean {r[m]['mean']:.2f}"
+                for m in ("min_dist_predator", "min_dist_agents", "min_dist_obstacles")
+            )
+            lines.append(
+                f"| `{r['scenario']}` | {r['variant']} | {r['runs']} | {_f(r['escape_rate'], pct=True)} | "
+                f"{r['runs_with_mav_mav_contact']} | {r['runs_with_mav_predator_contact']} | "
+                f"{r['runs_with_mav_obstacle_contact']} | {dist} |"
+            )
+    return lines
+
+
 def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> str:
     lines = [
         "# Benchmarks",
@@ -153,6 +192,8 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                 "",
             ]
             lines += _chapter5_table(study["chapter5_render_thesis"])
+        if study.get("obstacles"):
+            lines += _obstacle_tables(study["obstacles"])
         lines += [
             "",
             "### The thesis' comparisons",

@@ -279,12 +279,12 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
     points = obs.obstacle_points
     if clustering is not None:
         points = nearest_per_cluster(points, clustering.link, clustering.relative_link)
-    f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle)
-           if params.obstacle is not None else zero)
     f_e = zero
     if mode is EscapeMode.ACTIVE and len(predators_world):
         assert params.escape is not None
         f_e = forces.escape(predators_world - obs.own.position, params.escape.force)
+    f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
+           if params.obstacle is not None else zero)
     f_f = zero
     if mode is EscapeMode.PASSIVE:
         assert params.following is not None

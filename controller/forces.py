@@ -122,30 +122,54 @@ def alignment(velocities: ArrayLike, k_a: float) -> Vec:
     return k_a * vel.mean(axis=0)  # (2.16)
 
 
-def obstacle_terms(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams) -> tuple[Vec, Vec]:
+def slide_directions(units: Vec, norms: Vec, velocity: Vec, escape: Vec | None, p: ObstacleParams) -> Vec:
+    """Unit directions ``v^P / ||v^P||`` of the Obstacle orthogonal forces (2.20)-(2.22), one
+    per obstacle point: ``units`` ``(..., n, 3)`` towards the points at ``norms`` ``(..., n)``
+    m, the agent's ``velocity`` ``(..., 3)``. A ``v^P`` that is zero up to rounding (``v``
+    along ``p_O``) has no direction. Beyond the thesis (``ObstacleParams.slide_escape``): for
+    the points within r_O, ``v + slide_escape F_E`` with the agent's ``escape`` ``(..., 3)``
+    in place of ``v``."""
+
+    def tangents(vec: Vec) -> Vec:
+        along_p = np.einsum("...pi,...i->...p", units, vec)[..., None] * units
+        v_p = vec[..., None, :] - along_p  # P v (2.20), (2.21)
+        return unit_vectors(v_p, tol=_PARALLEL_TOL * norm(vec))[1]
+
+    out = tangents(velocity)
+    if p.slide_escape and escape is not None and np.any(escape):
+        inside = (norms <= p.r_o + p.l_min)[..., None]  # where (2.19) floors p_O2 at l_min
+        if inside.any():
+            out = np.where(inside, tangents(velocity + p.slide_escape * escape), out)
+    return out
+
+
+def obstacle_terms(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams,
+                   escape: ArrayLike | None = None) -> tuple[Vec, Vec]:
     """Per-point repulsive F_O1,i (2.17) and orthogonal F_O2,i (2.22) forces, each ``(n,3)``.
 
     ``rel_points`` are obstacle points relative to the agent (m), ``velocity`` the
-    agent's own ``(3,)`` velocity (m/s).
+    agent's own ``(3,)`` velocity (m/s), ``escape`` its Escape force ``(3,)`` (used only
+    with ``p.slide_escape``, beyond the thesis).
     """
     pts = as_points(rel_points, "rel_points")
     v = np.asarray(velocity, dtype=np.float64).reshape(3)
+    f_e = None if escape is None else np.asarray(escape, dtype=np.float64).reshape(3)
     norms, units = unit_vectors(pts)
     p_o2 = _shifted_distance(norms, p.r_o, p.l_min)  # (2.19), (2.24)
     eps_1 = _inverse_sqrt_gain(p.k_o1, p_o2, p.d_o_max)  # (2.18)
     eps_2 = _inverse_sqrt_gain(p.k_o2, p_o2, p.d_o_max)  # (2.23)
     f_o1 = -eps_1[:, None] * units  # (2.17)
-    # v^P = P v with P = I - u u^T (2.20), (2.21), for every point at once. A v^P that
-    # is zero up to rounding (v along p_O) has no direction; nor has a coincident point.
-    v_p = v[None, :] - (units @ v)[:, None] * units
-    _, v_p_units = unit_vectors(v_p, tol=_PARALLEL_TOL * np.linalg.norm(v))
-    f_o2 = np.where((norms > 0.0)[:, None], eps_2[:, None] * v_p_units, 0.0)  # (2.22)
+    # A coincident point has no direction either.
+    slide = slide_directions(units, norms, v, f_e, p)
+    f_o2 = np.where((norms > 0.0)[:, None], eps_2[:, None] * slide, 0.0)  # (2.22)
     return f_o1, f_o2
 
 
-def obstacle(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams) -> Vec:
-    """Obstacle force F_O (2.25): mean over the ``(n,3)`` points of F_O1,i + F_O2,i."""
-    f_o1, f_o2 = obstacle_terms(rel_points, velocity, p)
+def obstacle(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams,
+             escape: ArrayLike | None = None) -> Vec:
+    """Obstacle force F_O (2.25): mean over the ``(n,3)`` points of F_O1,i + F_O2,i
+    (``escape``: see ``obstacle_terms``)."""
+    f_o1, f_o2 = obstacle_terms(rel_points, velocity, p, escape)
     if len(f_o1) == 0:
         return np.zeros(3)
     return (f_o1 + f_o2).sum(axis=0) / len(f_o1)  # (2.25)

@@ -64,16 +64,32 @@ class SeparationParams:
 
 @dataclass(frozen=True)
 class ObstacleParams:
-    """Obstacle repulsive and orthogonal force parameters, equations (2.17)-(2.25)."""
+    """Obstacle repulsive and orthogonal force parameters, equations (2.17)-(2.25).
+
+    ``slide_escape`` > 0 goes beyond the thesis. Within r_O of an obstacle both of its
+    forces reach k / sqrt(l_min) (2.19), and the orthogonal one (2.22) carries the agent
+    along the obstacle wherever its velocity points. An agent that fled along a predator's
+    path into a wall slides on along that path, and a predator faster than it catches it
+    there (the one loss of ``obstacles-uvdar-house`` in 50 model seeds). With
+    ``slide_escape`` an Active agent slides, for the obstacle points within r_O, along
+    ``v + slide_escape F_E`` projected on the obstacle in place of ``v`` (2.21): the velocity
+    its Escape force (4.1) would give it within ``slide_escape`` seconds, off the predator's
+    path. Elsewhere, and at 0, the thesis' (2.21) exactly.
+    """
 
     k_o1: float  # m^(1/2), repulsive gain
     k_o2: float  # m^(1/2), orthogonal gain
     r_o: float  # m, subtracted from the distance (2.19)
     d_o_max: float  # m, beyond it no force
     l_min: float = 1e-4  # m
+    slide_escape: float = 0.0  # s, beyond the thesis (above); 0: the thesis
 
     def __post_init__(self) -> None:
         _check_positive(self, "k_o1", "k_o2", "r_o", "d_o_max", "l_min")
+        if not (isinstance(self.slide_escape, (int, float)) and math.isfinite(self.slide_escape)
+                and self.slide_escape >= 0):
+            raise ValueError(f"ObstacleParams.slide_escape must be a non-negative number of seconds, "
+                             f"got {self.slide_escape!r}")
 
 
 @dataclass(frozen=True)

@@ -317,22 +317,6 @@ class SwarmController:
         f_c = _wsum(w_c, unit) * inv_count  # (2.3)
         f_s = -_wsum(w_s, unit)  # (2.10)
         f_a = p.alignment_k_a * _wsum(near.astype(np.float64), obs.nbr_vel) * inv_count  # (2.16)
-        f_o = np.zeros((n, 3))
-        if p.obstacle is not None and obs.obstacles.values.shape[1]:
-            po = p.obstacle
-            pts, m = obs.obstacles.values, obs.obstacles.mask
-            d_o, u_o = forces.unit_vectors(pts)
-            p_o2 = np.where(d_o > po.r_o + po.l_min, d_o - po.r_o, po.l_min)  # (2.19)
-            inv = np.where(p_o2 < po.d_o_max, 1.0 / np.sqrt(p_o2) - 1.0 / np.sqrt(po.d_o_max), 0.0)
-            v = obs.velocity[:, None, :]
-            v_p = v - np.einsum("npi,ni->np", u_o, obs.velocity)[..., None] * u_o  # (2.20), (2.21)
-            tol = 1e-9 * forces.norm(obs.velocity)[:, None]
-            _, v_pu = forces.unit_vectors(v_p, tol)
-            w = np.where(m, inv, 0.0)
-            cnt = m.sum(axis=1)
-            # (2.17) and (2.22) summed over the points with their gains as weights, then (2.25).
-            f_o = (-po.k_o1 * _wsum(w, u_o) + po.k_o2 * _wsum(np.where(d_o > 0, w, 0.0), v_pu)) \
-                / np.where(cnt > 0, cnt, 1.0)[:, None]
         f_e = np.zeros((n, 3))
         if p.escape is not None and predators.values.shape[1] and predators.mask.any():
             rel = predators.values - obs.position[:, None, :]
@@ -340,6 +324,20 @@ class SwarmController:
             eps = forces.escape_gain(d_e, p.escape.force)
             cnt = predators.mask.sum(axis=1)
             f_e = -_masked_sum(eps[..., None] * u_e, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
+        f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
+        f_o = np.zeros((n, 3))
+        if p.obstacle is not None and obs.obstacles.values.shape[1]:
+            po = p.obstacle
+            pts, m = obs.obstacles.values, obs.obstacles.mask
+            d_o, u_o = forces.unit_vectors(pts)
+            p_o2 = np.where(d_o > po.r_o + po.l_min, d_o - po.r_o, po.l_min)  # (2.19)
+            inv = np.where(p_o2 < po.d_o_max, 1.0 / np.sqrt(p_o2) - 1.0 / np.sqrt(po.d_o_max), 0.0)
+            v_pu = forces.slide_directions(u_o, d_o, obs.velocity, f_e, po)  # (2.20)-(2.22)
+            w = np.where(m, inv, 0.0)
+            cnt = m.sum(axis=1)
+            # (2.17) and (2.22) summed over the points with their gains as weights, then (2.25).
+            f_o = (-po.k_o1 * _wsum(w, u_o) + po.k_o2 * _wsum(np.where(d_o > 0, w, 0.0), v_pu)) \
+                / np.where(cnt > 0, cnt, 1.0)[:, None]
         f_f = np.zeros((n, 3))
         if p.following is not None and (mode == PASSIVE).any():
             speed, u_v = obs.nbr_velocity_geometry
@@ -347,7 +345,6 @@ class SwarmController:
             eps = fp.k_f * np.log(fp.k_v * speed + fp.d_f)  # (4.6)
             f_f = _masked_sum(eps[..., None] * u_v, near) * inv_count  # (4.5)
             f_f = np.where((mode == PASSIVE)[:, None], f_f, 0.0)
-        f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
         terms = {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
                  "escape": f_e, "following": f_f}
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)

@@ -32,9 +32,14 @@ world:
   - -2.0
 # Beyond the thesis, as in the six 4-MAV UVDAR scenarios (their files say why): the braking
 # term with Kalman-filtered neighbour velocities, and a third fisheye facing back. With the
-# thesis' controller and rig, render sensing lost 2 of 3 seeds here: a MAV escaping along the
-# predator's line was pinned against the house, which the predator flies through.
+# thesis' controller and rig, render sensing lost 2 of 3 seeds of the house: a MAV escaping
+# along the predator's line was pinned against the house, which the predator flies through.
+# And an Active MAV within r_O of an obstacle slides along v + 0.5 s F_E, not its velocity
+# (controller.params.ObstacleParams.slide_escape): the thesis' orthogonal force (2.22) slid the
+# one MAV the house lost in 50 model seeds along the predator's path until it was caught.
 tracking: kalman
 params_override:
   braking: {}
+  obstacle:
+    slide_escape: 0.5
 uvdar_rig: left-right-back

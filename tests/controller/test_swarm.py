@@ -33,10 +33,14 @@ def random_inputs(rng, k, pos, vel):
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("preset", ["gazebo-6-states", "gazebo-4-uvdar", "matlab-50", "boids-states"])
+@pytest.mark.parametrize("preset", ["gazebo-6-states", "gazebo-4-uvdar", "matlab-50", "boids-states",
+                                    "obstacles-4-uvdar+slide"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
-    params = SwarmParams.preset(preset)
+    name, _, slide = preset.partition("+")
+    params = SwarmParams.preset(name)
+    if slide:  # beyond the thesis: Active agents slide along obstacles with their escape
+        params = SwarmParams.from_dict({"obstacle": {"slide_escape": 0.5}}, base=params)
     if seed % 2:  # the hover gate of (4.8) as the built-in states-sharing scenarios use it
         params = SwarmParams.from_dict({"escape": {"delta_min_speed": 0.2}}, base=params) \
             if params.has_escape else params
@@ -111,3 +115,46 @@ def test_braking_pushes_apart_only_what_closes_too_fast():
                    Neighbours(np.array([1]), np.array([[4.0, 0.0, 0.0]]), np.array([[-2.0, 0.0, 0.0]]),
                               np.array([False])), np.zeros((0, 3)), np.zeros((0, 3)), [], 0.0)
     np.testing.assert_allclose(d.forces.braking, [-(4.0 - allowed), 0, 0], atol=1e-12)
+
+
+def test_an_active_agent_at_a_wall_can_slide_off_the_predators_path():
+    """Beyond the thesis (ObstacleParams.slide_escape). An Active agent 1.5 m from a wall
+    (inside r_O = 1.6 m), running along it towards -y, with the predator behind it on the -y
+    side: the thesis' orthogonal force (2.22) drives it on along its velocity, towards the
+    predator's path; with slide_escape 0.5 s it slides along v + 0.5 s F_E, to +y, away.
+    Outside r_O the thesis' force is left as it is."""
+    from controller.escape import EscapeMode
+    from controller.params import ObstacleParams
+
+    base = SwarmParams.preset("obstacles-4-uvdar")
+    assert base.obstacle.slide_escape == 0.0  # the thesis unless a scenario asks
+    wall = np.column_stack([np.full(5, -1.5), np.linspace(-1.0, 1.0, 5), np.zeros(5)])
+    own_v = np.array([-1.0, -1.5, 0.0])
+    near = np.array([[1.0, -1.5, 5.0]])  # world; the agent is at (0, 0, 5)
+
+    def obstacle_force(params, predator=near, gap=0.0):
+        pos = np.array([[gap, 0.0, 5.0]])  # gap: m further from the wall
+        obs = SwarmObservation(pos, own_v[None], np.full((1, 0), -1), np.zeros((1, 0, 3)),
+                               np.zeros((1, 0, 3)), np.zeros((1, 0), bool), Padded.empty(1),
+                               Padded.from_rows([wall - [gap, 0.0, 0.0]]), Padded.empty(1))
+        active = np.array([MODES.index(EscapeMode.ACTIVE)], np.int8)
+        terms = SwarmController(1, params, False).forces(obs, active, Padded.from_rows([predator]))
+        return terms["obstacle"][0], terms["escape"][0]
+
+    f_thesis, f_e = obstacle_force(base)
+    assert f_e[1] > 0  # the escape points away from the predator: +y along the wall
+    assert f_thesis[1] < -50  # within r_O (2.22) is huge, along the velocity: -y
+    sliding = SwarmParams.from_dict({"obstacle": {"slide_escape": 0.5}}, base=base)
+    f_slide, _ = obstacle_force(sliding)
+    assert f_slide[1] > 50
+    assert f_slide[0] > 100 and f_thesis[0] > 100  # both push it off the wall (2.17)
+    # From 12.6 m the escape is weak (0.18) and v still leads: the thesis' direction.
+    f_far, _ = obstacle_force(sliding, np.array([[7.0, -10.5, 5.0]]))
+    assert f_far[1] < -50
+    # 2.5 m from the wall, outside r_O: exactly the thesis' force, though the escape is strong.
+    f_out, f_e_out = obstacle_force(sliding, near + [1.0, 0.0, 0.0], gap=1.0)
+    assert f_e_out[1] > 1.0
+    np.testing.assert_array_equal(f_out, obstacle_force(base, near + [1.0, 0.0, 0.0], gap=1.0)[0])
+    assert f_out[1] < 0
+    with pytest.raises(ValueError, match="slide_escape"):
+        ObstacleParams(k_o1=6.0, k_o2=6.0, r_o=1.6, d_o_max=6.0, slide_escape=-1.0)

@@ -238,3 +238,22 @@ def test_render_sensing_beyond_the_manchester_set_identifies_high_ids():
     high = median_error(obs.nbr_ids >= 26)
     assert high < 0.1
     assert high < 2 * median_error((obs.nbr_ids >= 0) & (obs.nbr_ids < 26))
+
+
+@pytest.mark.slow
+def test_an_active_mav_slides_off_the_predators_path_along_the_house():
+    """``obstacles-uvdar-house``, sensor model, seed 12: a MAV fleeing along the predator's line
+    reaches the house 1.5 m from its wall, inside r_O. The thesis' orthogonal force (2.22)
+    slides it on along its velocity, towards the predator's line, and the predator catches it
+    at 22 s (0.74 m apart); sliding along v + 0.5 s F_E there (``obstacle.slide_escape``, as
+    shipped) takes it off the line (0.99 m: 0.14 m between the hulls)."""
+    shipped = {"braking": {}, "obstacle": {"slide_escape": 0.5}}
+    thesis_slide = {"braking": {}, "obstacle": {"slide_escape": 0.0}}
+    caught = compute(Simulation(shortened("obstacles-uvdar-house", 25.0, sensing="model",
+                                          params_override=thesis_slide), seed=12).run())
+    slid = compute(Simulation(shortened("obstacles-uvdar-house", 25.0, sensing="model",
+                                        params_override=shipped), seed=12).run())
+    assert load_sim_scenario("obstacles-uvdar-house").params.obstacle.slide_escape == 0.5
+    assert caught["collisions"]["mav_predator"] == 1
+    assert slid["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    assert slid["min_dist_predator"] > caught["min_dist_predator"] + 0.2
