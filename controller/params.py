@@ -86,8 +86,9 @@ class ObstacleParams:
 
     def __post_init__(self) -> None:
         _check_positive(self, "k_o1", "k_o2", "r_o", "d_o_max", "l_min")
-        if not (isinstance(self.slide_escape, (int, float)) and math.isfinite(self.slide_escape)
-                and self.slide_escape >= 0):
+        value = self.slide_escape
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                           and value >= 0):
             raise ValueError(f"ObstacleParams.slide_escape must be a non-negative number of seconds, "
                              f"got {self.slide_escape!r}")
 

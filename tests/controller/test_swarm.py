@@ -156,5 +156,6 @@ def test_an_active_agent_at_a_wall_can_slide_off_the_predators_path():
     assert f_e_out[1] > 1.0
     np.testing.assert_array_equal(f_out, obstacle_force(base, near + [1.0, 0.0, 0.0], gap=1.0)[0])
     assert f_out[1] < 0
-    with pytest.raises(ValueError, match="slide_escape"):
-        ObstacleParams(k_o1=6.0, k_o2=6.0, r_o=1.6, d_o_max=6.0, slide_escape=-1.0)
+    for bad in (-1.0, float("nan"), True, "0.5"):
+        with pytest.raises(ValueError, match="slide_escape"):
+            ObstacleParams(k_o1=6.0, k_o2=6.0, r_o=1.6, d_o_max=6.0, slide_escape=bad)
