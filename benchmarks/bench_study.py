@@ -190,19 +190,24 @@ def obstacle_summary(results: pd.DataFrame, variant: dict[str, str]) -> list[dic
     """Per scenario and variant (``variant``: task key -> name): runs with each kind of
     contact, escape rate and the closest approaches."""
     r = results.assign(variant=results["key"].map(variant))
-    order = {name: k for k, name in enumerate([*OBSTACLE_VARIANTS, *dict.fromkeys(variant.values())])}
-    r = r.sort_values(["scenario", "variant"], key=lambda c: c.map(order))
     rows = []
-    for (scenario, name), g in r.groupby(["scenario", "variant"], sort=False):
-        row = {"scenario": scenario, "variant": name, "runs": len(g),
-               "escape_rate": float(g["escaped"].mean())}
-        for kind in ("mav_mav", "mav_predator", "mav_obstacle"):
-            row[f"runs_with_{kind}_contact"] = int((g[f"collisions.{kind}"] > 0).sum())
-        for m in ("min_dist_predator", "min_dist_agents", "min_dist_obstacles"):
-            row[m] = {"min": float(g[m].min()), "mean": float(g[m].mean()),
-                      "seed_of_min": int(g.loc[g[m].idxmin(), "seed"])}
-        rows.append(row)
+    for scenario, variants in OBSTACLE_VARIANTS.items():  # in the order they are declared
+        for name in variants:
+            g = r[(r["scenario"] == scenario) & (r["variant"] == name)]
+            if len(g):
+                rows.append(_obstacle_row(scenario, name, g))
     return rows
+
+
+def _obstacle_row(scenario: str, name: str, g: pd.DataFrame) -> dict:
+    row = {"scenario": scenario, "variant": name, "runs": len(g),
+           "escape_rate": float(g["escaped"].mean())}
+    for kind in ("mav_mav", "mav_predator", "mav_obstacle"):
+        row[f"runs_with_{kind}_contact"] = int((g[f"collisions.{kind}"] > 0).sum())
+    for m in ("min_dist_predator", "min_dist_agents", "min_dist_obstacles"):
+        row[m] = {"min": float(g[m].min()), "mean": float(g[m].mean()),
+                  "seed_of_min": int(g.loc[g[m].idxmin(), "seed"])}
+    return row
 
 
 def obstacle_study(seeds: list[int], render_seeds: list[int], work: Path, workers: int) -> dict:
