@@ -1,4 +1,4 @@
-"""UVDAR decoding accuracy and speed on synthetic frames with truth.
+"""UVDAR decoding accuracy, robustness and speed on synthetic frames with truth.
 
 Three quadrotors fly in front of the observer's left UV camera (the real calibration)
 between 2 and 16 m, blinking Manchester codes; one switches to the active-mode code
@@ -9,7 +9,18 @@ renderer (noise, blur, halo, background) and in the standard UVDAR simulation's 
 and each detector (the real system's FAST-like ring test, and connected components) it
 reports code identification, position error against range and bearing (tables, and a
 plot in the results folder), how many frames the active-code switch takes to show, and
-frames/s of detection + tracking + identification + pose on one pinned core.
+frames/s of detection + tracking + identification + pose on one pinned core, beside the
+naive OpenCV pipeline (threshold + ``connectedComponentsWithStats``, which does none of
+that) on the same frames in the same process: their ratio is the figure that holds from
+one hour of this VM to the next.
+
+The robustness table decodes the standard simulation's frames as other cameras and
+recordings deliver them (``synth_data.perturb``): grey backgrounds up to 200 DN, a sky
+gradient with read noise, vignetting, an exposure ramp, the sun, salt, glare, lost,
+repeated and jittered frames, a saturated frame. Coverage is the share of the (frame,
+MAV) pairs decoded from the clean frames that the perturbed ones still give; wrong
+identity the share of rows whose code is not the one of the MAV nearest the estimate.
+The worst-case table times detection alone on frames built to be expensive.
 
 Run: ``python benchmarks/bench_uvdar.py [--quick] [--out FILE]``
 """
@@ -28,11 +39,14 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from _common import write_result  # noqa: E402
 
+from synth_data import perturb  # noqa: E402
 from synth_data import scene as sc  # noqa: E402
 from synth_data.analytic import AnalyticRenderer, SensorParams  # noqa: E402
+from synth_data.scoring import identity_errors  # noqa: E402
 from synth_data.uvdar_style import UvdarStyleRenderer  # noqa: E402
 from uvdar.camera import default_rig  # noqa: E402
 from uvdar.decode import DecoderParams, UvdarDecoder  # noqa: E402
+from uvdar.detect import find_blobs  # noqa: E402
 from uvdar.markers import CodeBook, load_codes, load_layout  # noqa: E402
 
 BINS = [2, 3, 4, 6, 8, 10, 12, 14, 16]
@@ -55,21 +69,50 @@ def bench_scene(switch_at: float) -> sc.Scene:
                     codebook=CodeBook(load_codes()))
 
 
+def render(renderer_cls, duration: float, background: int | None = None) -> tuple[sc.Scene, list]:
+    """The bench scene's left-camera frames over ``duration`` s (the switch half-way)."""
+    scene = bench_scene(duration / 2)
+    renderer = renderer_cls(scene, scene.rig["left"], SensorParams(), seed=0)
+    if background is not None:
+        renderer.background = background
+    times = np.arange(int(duration * 60)) / 60.0
+    return scene, [f for k in range(0, len(times), 120) for f in renderer.render_batch(times[k:k + 120])]
+
+
+def naive_fps(images: list) -> float:
+    """Frames/s of threshold (50 DN) + ``connectedComponentsWithStats`` over ``images``."""
+    start = time.perf_counter()
+    for img in images:
+        cv2.connectedComponentsWithStats(cv2.threshold(img, 50, 255, cv2.THRESH_BINARY)[1], connectivity=8)
+    return len(images) / (time.perf_counter() - start)
+
+
+def timed_decode(decoder: UvdarDecoder, images: list, stamps) -> tuple[list, float, float]:
+    """The decoder's estimates of every frame, its frames/s, and the naive pipeline's frames/s
+    on the same frames, timed in turn (best of three of each over the first 600 frames, the
+    warm-up excluded)."""
+    estimates = [decoder.process(img, k, float(t)) for k, (img, t) in enumerate(zip(images, stamps))]
+    sample = images[:600]
+    ours, naive = 0.0, 0.0
+    for _ in range(3):
+        fresh = UvdarDecoder(decoder.camera, decoder.layout, decoder.codes, decoder.fps, decoder.params)
+        fresh.process(sample[0], 0, 0.0)
+        start = time.perf_counter()
+        for k, (img, t) in enumerate(zip(sample[1:], stamps[1:]), start=1):
+            fresh.process(img, k, float(t))
+        ours = max(ours, (len(sample) - 1) / (time.perf_counter() - start))
+        naive = max(naive, naive_fps(sample))
+    return estimates, ours, naive
+
+
 def evaluate(renderer_cls, detector: str, duration: float) -> dict:
     switch = duration / 2
-    scene = bench_scene(switch)
+    scene, frames = render(renderer_cls, duration)
     cam = scene.rig["left"]
     threshold = 100 if renderer_cls is UvdarStyleRenderer else 50
-    frames = []
-    renderer = renderer_cls(scene, cam, SensorParams(), seed=0)
-    times = np.arange(int(duration * 60)) / 60.0
-    for k in range(0, len(times), 120):
-        frames += renderer.render_batch(times[k:k + 120])
     decoder = UvdarDecoder(cam.model, load_layout(), scene.codebook.codes, 60.0,
                            DecoderParams(detector=detector, threshold=threshold))
-    start = time.perf_counter()
-    estimates = [decoder.process(f.image, k, f.t) for k, f in enumerate(frames)]
-    elapsed = time.perf_counter() - start
+    estimates, fps, naive = timed_decode(decoder, [f.image for f in frames], [f.t for f in frames])
     ok = bad = 0
     errors, first_active = [], None
     active_code = scene.codebook.active_target
@@ -115,11 +158,119 @@ def evaluate(renderer_cls, detector: str, duration: float) -> dict:
         "median_relative_error_3_12m": float(np.median(err[band, 1] / err[band, 0])),
         "mean_error_m": float(err[:, 1].mean()),
         "active_switch_frames": None if first_active is None else int(round((first_active - switch) * 60)),
-        "fps_one_core": len(frames) / elapsed,
+        "fps_one_core": fps,
+        "naive_fps_one_core": naive,
+        "speed_ratio_to_naive": fps / naive,
         "by_range": table,
         "by_bearing": by_bearing,
         "_errors": err,
     }
+
+
+def _flat(level: float):
+    return lambda k, img, rng: perturb.add_light(img, level)
+
+
+CONDITIONS = {  # name -> (image perturbation (frame index, image, rng) or None, recording timing or None)
+    "clean (black background)": (None, None),
+    "grey 62 DN": (_flat(62), None),
+    "grey 118 DN": (_flat(118), None),
+    "grey 200 DN": (_flat(200), None),
+    "sky gradient 105-35 DN, 4 DN noise": (lambda k, img, rng: perturb.read_noise(
+        perturb.add_light(img, perturb.gradient(img.shape, 105, 35)), 4.0, rng), None),
+    "vignetting 150-30 DN": (
+        lambda k, img, rng: perturb.add_light(img, perturb.vignetting(img.shape, 150, 30)), None),
+    "exposure ramp 0-120 DN": (lambda k, img, rng: perturb.add_light(img, 0.1 * (k % 1200)), None),
+    "sun disc r 40 px": (lambda k, img, rng: perturb.sun(perturb.add_light(img, 30), (640, 80), 40), None),
+    "salt 0.2 %": (lambda k, img, rng: perturb.salt(perturb.add_light(img, 20), 0.002, rng), None),
+    "glare beside near LEDs": (lambda k, img, rng: perturb.glare(img, rng)[0], None),
+    "4 % frames lost at random": (_flat(62), perturb.Timing(drop_rate=0.04)),
+    "every 23rd frame lost": (_flat(62), perturb.Timing(drop_every=23)),
+    "5 % frames repeated": (_flat(62), perturb.Timing(repeat_rate=0.05)),
+    "3 ms stamp jitter": (_flat(62), perturb.Timing(jitter=0.003)),
+    "4 % lost + 3 ms jitter": (_flat(62), perturb.Timing(drop_rate=0.04, jitter=0.003)),
+    "saturated (240 DN)": (_flat(240), None),
+}
+
+
+def robustness(duration: float) -> list[dict]:
+    """The robustness table: the standard simulation's frames under each condition."""
+    scene, frames = render(UvdarStyleRenderer, duration, background=0)
+    cam = scene.rig["left"]
+    clean_pairs: set | None = None
+    out = []
+    for name, (change, timing) in CONDITIONS.items():
+        rng = np.random.default_rng(0)
+        if timing is None:
+            index, stamps = np.arange(len(frames)), np.arange(len(frames)) / 60.0
+        else:
+            index, stamps = perturb.mistime(len(frames), 60.0, timing, rng)
+        images = [frames[k].image if change is None else change(int(k), frames[k].image, rng) for k in index]
+        decoder = UvdarDecoder(cam.model, load_layout(), scene.codebook.codes, 60.0, DecoderParams())
+        estimates, fps, naive = timed_decode(decoder, images, stamps)
+        rows = [(int(k), int(est.code[j]), est.position[j])
+                for k, est in zip(index, estimates) for j in range(len(est))]
+        total, wrong, pairs = identity_errors(rows, frames)
+        if clean_pairs is None:
+            clean_pairs = pairs
+        kept = {p for p in clean_pairs if p[0] in set(index.tolist())}
+        rel = []
+        for k, est in zip(index, estimates):
+            truth = frames[k].truth
+            for j in range(len(est)):
+                shown = truth.code == est.code[j]
+                if shown.any():
+                    centre = truth.xyz[shown].mean(axis=0)
+                    r = float(np.linalg.norm(centre))
+                    if 3.0 <= r <= 12.0:
+                        rel.append(float(np.linalg.norm(est.position[j] - centre)) / r)
+        out.append({"condition": name, "frames": len(index), "rows": total,
+                    "coverage": len(pairs & kept) / max(len(kept), 1),
+                    "wrong_identity": wrong / max(total, 1),
+                    "median_relative_error_3_12m": float(np.median(rel)) if rel else None,
+                    "lost_reported": decoder.clock.dropped, "repeated_reported": decoder.clock.repeated,
+                    "saturated_frames": decoder.saturated_frames,
+                    "fps_one_core": fps, "naive_fps_one_core": naive, "speed_ratio_to_naive": fps / naive})
+        print(f"{name:40s} coverage {out[-1]['coverage']:.3f} wrong {out[-1]['wrong_identity']:.4f} "
+              f"fps {fps:.0f} ({fps / naive:.2f}x naive)", flush=True)
+    return out
+
+
+def worst_cases(repeats: int) -> list[dict]:
+    """Detection alone (``find_blobs`` with its defaults) on 752x480 frames built to be
+    expensive, against the naive pipeline on the same frame: ms per frame, best of ``repeats``."""
+    rng = np.random.default_rng(0)
+    base = np.full((480, 752), 30, np.uint8)
+    spots = base.copy()
+    for _ in range(400):
+        u, v = rng.integers(5, 747), rng.integers(5, 475)
+        spots[v - 1:v + 2, u - 1:u + 2] = 255
+    frames = {
+        "all pixels 255": np.full((480, 752), 255, np.uint8),
+        "all pixels 128": np.full((480, 752), 128, np.uint8),
+        "salt 1 %": perturb.salt(base, 0.01, rng),
+        "salt 5 %": perturb.salt(base, 0.05, rng),
+        "sun disc r 80 px": perturb.sun(base, (376, 240), 80),
+        "400 spots": spots,
+        "noise sigma 30 DN": perturb.read_noise(np.full((480, 752), 100, np.uint8), 30.0, rng),
+        "checkerboard 0/255": (np.indices((480, 752)).sum(axis=0) % 2 * 255).astype(np.uint8),
+    }
+    out = []
+    for name, img in frames.items():
+        find_blobs(img)
+        ours, naive = np.inf, np.inf
+        for _ in range(repeats):
+            start = time.perf_counter()
+            blobs, _ = find_blobs(img)
+            ours = min(ours, time.perf_counter() - start)
+            start = time.perf_counter()
+            cv2.connectedComponentsWithStats(cv2.threshold(img, 50, 255, cv2.THRESH_BINARY)[1],
+                                             connectivity=8)
+            naive = min(naive, time.perf_counter() - start)
+        out.append({"frame": name, "detect_ms": 1e3 * ours, "naive_ms": 1e3 * naive, "markers": len(blobs)})
+        print(f"{name:24s} detect {1e3 * ours:.3f} ms, naive {1e3 * naive:.3f} ms, {len(blobs)} markers",
+              flush=True)
+    return out
 
 
 def plot(results: list[dict], path: Path) -> None:
@@ -158,8 +309,8 @@ def main(argv: list[str] | None = None) -> int:
     plot(results, args.out.with_suffix(".png"))
     for r in results:
         r.pop("_errors")
-    out = {"results": results, "quick": args.quick,
-           "thesis_mean_error_m": 1.35}
+    out = {"results": results, "quick": args.quick, "thesis_mean_error_m": 1.35,
+           "robustness": robustness(duration), "worst_cases": worst_cases(20 if args.quick else 100)}
     write_result(args.out, out)
     return 0
 

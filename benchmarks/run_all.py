@@ -274,16 +274,40 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             f"{uv.get('thesis_mean_error_m', 1.35)} m mean error in Gazebo and the real system ~15 m range.",
             "",
             "| renderer | detector | frames | identified <= 15 m | median rel. error 3-12 m | mean error [m] "
-            "| active-code switch [frames] | frames/s (1 core) |",
-            "|---|---|---|---|---|---|---|---|",
+            "| active-code switch [frames] | frames/s (1 core) | naive OpenCV frames/s | speed / naive |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in uv["results"]:
             lines.append(
                 f"| {r['renderer']} | {r['detector']} | {r['frames']} | "
                 f"{_f(r['identification_rate_up_to_15m'], pct=True)} | "
                 f"{_f(r['median_relative_error_3_12m'], pct=True)} | {_f(r['mean_error_m'])} | "
-                f"{r['active_switch_frames']} | {r['fps_one_core']:.0f} |"
+                f"{r['active_switch_frames']} | {r['fps_one_core']:.0f} | "
+                f"{_f(r.get('naive_fps_one_core'), 0)} | {_f(r.get('speed_ratio_to_naive'))} |"
             )
+        lines += ["", "The naive pipeline is threshold + `connectedComponentsWithStats` on the same frames "
+                  "in the same process (no tracking, identification or pose); the ratio holds from one hour "
+                  "of this VM to the next, the frames/s do not."]
+        if uv.get("robustness"):
+            lines += ["", "### Frames and recordings the renderers do not make as they are", "",
+                      "The standard UVDAR simulation's frames of the same flight under each condition "
+                      "(`synth_data.perturb`), decoded with the defaults. Coverage: the (frame, MAV) pairs "
+                      "of the clean decode still decoded; wrong identity: rows whose code is not the one of "
+                      "the MAV nearest the estimate.", "",
+                      "| condition | frames | coverage | wrong identity | median rel. error 3-12 m "
+                      "| lost / repeated reported | frames/s | speed / naive |",
+                      "|---|---|---|---|---|---|---|---|"]
+            lines += [f"| {r['condition']} | {r['frames']} | {_f(r['coverage'], pct=True)} | "
+                      f"{_f(r['wrong_identity'], pct=True)} | "
+                      f"{_f(r['median_relative_error_3_12m'], pct=True)} | "
+                      f"{r['lost_reported']} / {r['repeated_reported']} | {r['fps_one_core']:.0f} | "
+                      f"{_f(r['speed_ratio_to_naive'])} |" for r in uv["robustness"]]
+        if uv.get("worst_cases"):
+            lines += ["", "Detection alone (`uvdar.detect.find_blobs`, defaults) on 752x480 frames built "
+                      "to be expensive, best of the repeats on one core:", "",
+                      "| frame | detection [ms] | naive OpenCV [ms] | markers |", "|---|---|---|---|"]
+            lines += [f"| {r['frame']} | {r['detect_ms']:.3f} | {r['naive_ms']:.3f} | {r['markers']} |"
+                      for r in uv["worst_cases"]]
         blobs = next((r for r in uv["results"] if r["detector"] == "blobs" and r.get("by_bearing")), None)
         if blobs:
             lines += ["", f"By the target's angle from the optical axis ({blobs['renderer']} frames, "

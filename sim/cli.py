@@ -7,6 +7,7 @@ one line on stderr that names the file and what is wrong.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 from typing import NoReturn
@@ -104,16 +105,14 @@ def _sim_list(args: argparse.Namespace) -> int:
 def _decode(args: argparse.Namespace) -> int:
     from uvdar.camera import load
     from uvdar.decode import DecoderParams, UvdarDecoder
-    from uvdar.io import decode_file, open_source
+    from uvdar.io import decode_file, nominal_rate, open_source
     from uvdar.markers import load_codes, load_layout
 
     camera = load(args.camera)
     layout = load_layout(args.markers)
     source = open_source(args.input, args.topic)
-    fps = args.fps or source.fps
-    if fps is None and source.kind != "rosbag":
-        raise ValueError(f"{args.input}: the input has no timing: give --fps")
-    codes = load_codes(args.codes, bit_rate=args.bit_rate or fps or 60.0)
+    fps = nominal_rate(source, args.fps)
+    codes = load_codes(args.codes, bit_rate=args.bit_rate or fps)
     mask = None
     if args.mask:
         import cv2
@@ -125,13 +124,16 @@ def _decode(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.mask}: mask of {mask_img.shape[1]}x{mask_img.shape[0]} px does not "
                              f"match the calibration's {camera.width}x{camera.height}")
         mask = mask_img > 0
-    decoder = UvdarDecoder(camera, layout, codes, fps or 60.0,
-                           DecoderParams(detector=args.detector, threshold=args.threshold), mask=mask)
-    summary = decode_file(source, decoder, Path(args.out), fps, camera_name=args.camera_name,
+    params = DecoderParams(detector=args.detector, threshold=args.threshold, contrast=args.contrast)
+    decoder = UvdarDecoder(camera, layout, codes, fps, params, mask=mask)
+    summary = decode_file(source, decoder, Path(args.out), camera_name=args.camera_name,
                           video=Path(args.video) if args.video else None, progress=not args.quiet)
+    timing = "--fps" if args.fps else ("the stamps" if source.stamped else "the container")
     print(f"decoded {summary.frames} frames of {args.input}: {summary.rows} target rows -> {args.out}")
-    for frame, missing in summary.gaps:
-        print(f"gap before frame {frame}: {missing:.3f} s of frames missing")
+    print(f"frame interval {summary.interval * 1e3:.3f} ms (from {timing}); {summary.dropped} frames lost "
+          f"in {len(summary.gaps)} gaps, {summary.repeated} repeated")
+    if summary.saturated:
+        print(f"{summary.saturated} frames saturated (no headroom above the background)")
     return 0
 
 
@@ -249,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="calibration (OCamCalib calib_results*.txt or camera YAML)")
     p.add_argument("--markers", required=True, help="LED layout file (uvdar_core format)")
     p.add_argument("--codes", required=True, help="code file (bit sequences or frequencies)")
-    p.add_argument("--fps", type=float, default=None, help="frame rate when the input has no timing")
+    p.add_argument("--fps", type=float, default=None,
+                   help="nominal frame rate (default: inferred from the stamps, else the container's)")
     p.add_argument("--topic", default=None, help="image topic of a ROS bag")
     p.add_argument("--bit-rate", type=float, default=None,
                    help="bits per second of the codes (default: the frame rate, as in uvdar_core)")
@@ -257,7 +260,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", default=None, help="annotated output video (mp4)")
     p.add_argument("--detector", choices=["blobs", "fast"], default="blobs",
                    help="connected components (default) or the real system's FAST-like ring test")
-    p.add_argument("--threshold", type=int, default=50, help="marker threshold, DN")
+    p.add_argument("--threshold", type=int, default=50,
+                   help="absolute floor of marker pixels, DN (the threshold moves with the background "
+                   "above it)")
+    p.add_argument("--contrast", type=int, default=36,
+                   help="least rise of a marker above the local background, DN")
     p.add_argument("--camera-name", default="camera", help="value of the CSV's camera column")
     p.add_argument("--mask", default=None,
                    help="image of the camera's size: markers only where it is non-zero")
@@ -364,15 +371,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _WarningLine(logging.Handler):
+    """The library's warnings (e.g. a saturated frame) as one line on stderr each."""
+
+    def __init__(self, command: str) -> None:
+        super().__init__(logging.WARNING)
+        self.command = command
+
+    def emit(self, record: logging.LogRecord) -> None:
+        sys.stderr.write(f"uvdar-escape {self.command}: warning: {record.getMessage()}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``uvdar-escape`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    root = logging.getLogger("uvdar")
+    handler = _WarningLine(args.command)
+    root.addHandler(handler)
     try:
         return int(args.func(args))
     except ValueError as exc:
         sys.stderr.write(f"uvdar-escape {args.command}: error: {exc}\n")
         return EXIT_USAGE
+    finally:
+        root.removeHandler(handler)
 
 
 if __name__ == "__main__":

@@ -472,7 +472,7 @@ class UvdarRenderSensing(UvdarModelSensing):
                 frames = renderer.render_batch(frame_times) if len(frame_times) else []
                 t1 = time.perf_counter()
                 for f in frames[:-1]:  # only the last frame's estimates reach the controller
-                    decoder.update(f.image, int(round(f.t * FPS)))
+                    decoder.update(f.image, int(round(f.t * FPS)), f.t)
                 if frames:
                     est = decoder.process(frames[-1].image, int(round(frames[-1].t * FPS)), frames[-1].t)
                 self.timing["render_s"] += t1 - t0

@@ -1,26 +1,32 @@
 """From UV frames to "MAV k is at (x, y, z) with covariance C, showing code c".
 
-Per frame: detect markers -> track them -> read each track's code -> group the tracks
-of a target (code index // signals per target) -> estimate its position from the
-bearings of its markers. Pure algorithms on arrays; file and video I/O is in
+Per frame: detect markers against the frame's background -> place the frame on the
+camera's frame grid by its time -> track the markers -> read each track's code -> group
+the tracks of a target (code index // signals per target) -> estimate its position from
+the bearings of its markers. Pure algorithms on arrays; file and video I/O is in
 ``uvdar.io``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from uvdar import kernels
 from uvdar.camera import CameraModel
-from uvdar.detect import Blobs, detect_blobs, detect_fast_ring
+from uvdar.camera.table import bearing_table
+from uvdar.detect import Background, Blobs, DetectParams, find_blobs, find_fast_ring
 from uvdar.markers import CodeSet, LedLayout
-from uvdar.pose import Photometry, SpreadModel, estimate_position
-from uvdar.track import MarkerTracker, Track, TrackerParams, make_matcher
+from uvdar.pose import Photometry, SpreadModel, estimate_positions
+from uvdar.timing import FrameClock
+from uvdar.track import MarkerTracker, TrackerParams, make_matcher
 
 Vec = NDArray[np.float64]
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,8 +68,12 @@ class DecoderParams:
     """Tuning of the decoder."""
 
     detector: Literal["blobs", "fast"] = "blobs"
-    threshold: int = 50  # DN (real images: 50; the standard simulation: 100 in its launch files)
+    threshold: int = 50  # DN, absolute floor (real images: 50; the standard simulation: 100 in its launch
+    # files)
     max_area: int = 400  # px, larger bright regions (the sun) are not markers
+    contrast: int = DetectParams.contrast  # DN, least rise of a marker above the local background
+    detection: DetectParams = DetectParams()  # the rest of the detector's tuning (its threshold,
+    # max_area and contrast are the three fields above)
     max_errors: int = 1  # bit errors allowed in cyclic code matching
     tracker: TrackerParams = TrackerParams()
     # Targets whose code several vehicles may show at once (the active-mode code f_AM of
@@ -71,6 +81,12 @@ class DecoderParams:
     shared_targets: tuple[int, ...] = ()
     instance_gate: float = 60.0  # px, a new marker of a shared code joins a vehicle this close
     origin_frames: int = 12  # frames a marker must show one target's code to be that target's
+
+
+    def detect_params(self) -> DetectParams:
+        """The detector's parameters."""
+        return replace(self.detection, threshold=self.threshold, max_area=self.max_area,
+                       contrast=self.contrast)
 
 
 def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
@@ -131,7 +147,13 @@ def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
 
 
 class UvdarDecoder:
-    """Decodes the frames of one camera, in order.
+    """Decodes the frames of one camera, in order of time.
+
+    Each frame is placed on the camera's frame grid by its time ``t`` (``uvdar.timing``):
+    a frame missing from the input is a gap, its bits unknown to the code matching, not a
+    shift of the code; a frame at the time of the previous one is a repeat and changes
+    nothing. A frame whose background leaves no headroom for markers (saturated) is logged
+    once per decoder (``logging``, logger ``uvdar.decode``) and counted (``saturated_frames``).
 
     Markers of a shared code (``DecoderParams.shared_targets``: several vehicles may blink
     f_AM at once) are told apart by their tracks: a marker that showed a vehicle's own
@@ -146,6 +168,8 @@ class UvdarDecoder:
     def __init__(self, camera: CameraModel, layout: LedLayout, codes: CodeSet, fps: float,
                  params: DecoderParams | None = None, mask: NDArray[np.bool_] | None = None,
                  photometry: Photometry | None = None) -> None:
+        if not fps > 0:
+            raise ValueError(f"frame rate must be positive, got {fps}")
         self.camera = camera
         self.photometry = photometry
         self.layout = layout
@@ -157,11 +181,20 @@ class UvdarDecoder:
         self.tracker = MarkerTracker(self.params.tracker)
         self.matcher = make_matcher(codes, fps, self.params.max_errors)
         self.model = SpreadModel.from_layout(layout)
+        self.clock = FrameClock(1.0 / fps)
+        self.saturated_frames = 0
+        self.background: Background | None = None  # of the last frame detected
+        self.blobs = Blobs.empty()  # markers of the last frame detected
+        self._detect = self.params.detect_params()
+        self._bearings = bearing_table(camera)
         self._bearing_std = 0.7 / max(camera.width, 1) * np.pi  # ~0.7 px of a 180 deg fisheye
         self._origin: dict[int, int] = {}  # track id -> the last unshared target it showed
         self._streak: dict[int, tuple[int, int]] = {}  # track id -> (target, frames in a row)
         self._label: dict[int, int] = {}  # track id -> instance label while it shows a shared code
         self._fresh = 0
+        self._codes = np.zeros(0, dtype=np.int64)  # the code each track shows now (-1: none)
+        self._groups: tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]] = (
+            [], np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
     def detect(self, image: NDArray[np.uint8]) -> Blobs:
         """Markers of one frame with the configured detector."""
@@ -169,25 +202,36 @@ class UvdarDecoder:
         if image.shape != (self.camera.height, self.camera.width):
             raise ValueError(f"frame of {image.shape[1]}x{image.shape[0]} px does not match the "
                              f"calibration's {self.camera.width}x{self.camera.height}")
-        if p.detector == "fast":
-            return detect_fast_ring(image, p.threshold, mask=self.mask)
-        return detect_blobs(image, p.threshold, p.max_area, mask=self.mask)
+        if image.dtype != np.uint8:
+            raise ValueError(f"frame of dtype {image.dtype}: the decoder reads 8-bit mono frames")
+        find = find_fast_ring if p.detector == "fast" else find_blobs
+        blobs, self.background = find(image, self._detect, self.mask)
+        self.blobs = blobs
+        if self.background.headroom < 1.0 - self._detect.saturated_fraction:
+            self.saturated_frames += 1
+            if self.saturated_frames == 1:
+                log.warning("%.0f %% of a %dx%d frame has no headroom above its background (saturated): "
+                            "markers there cannot be seen; lower the exposure or gain (further saturated "
+                            "frames are counted, not reported)", 100 * (1 - self.background.headroom),
+                            image.shape[1], image.shape[0])
+        return blobs
 
-    def _instances(self, tracks: list[Track], members: list[int], frame: int) -> list[int]:
-        """Instance labels of the tracks ``members`` (indices) showing one shared code."""
+    def _instances(self, members: NDArray[np.int64], pred: Vec) -> list[int]:
+        """Instance labels of the tracks ``members`` (rows of the tracker) showing one shared
+        code; ``pred`` (n,2): every track's predicted pixel."""
+        ids = self.tracker.ids
         labels: dict[int, int] = {}
         fresh = []
-        for i in members:
-            tid = tracks[i].id
+        for i in members.tolist():
+            tid = int(ids[i])
             if tid in self._label:
                 labels[i] = self._label[tid]
             elif tid in self._origin:
                 labels[i] = self._origin[tid]
             else:
                 fresh.append(i)
-        for i in sorted(fresh, key=lambda i: tracks[i].id):
-            uv = tracks[i].predict(frame)
-            near = [(float(np.linalg.norm(tracks[j].predict(frame) - uv)), j) for j in labels]
+        for i in sorted(fresh, key=lambda i: ids[i]):
+            near = [(float(np.linalg.norm(pred[j] - pred[i])), j) for j in labels]
             d, j = min(near, default=(np.inf, -1))
             if d <= self.params.instance_gate:
                 labels[i] = labels[j]
@@ -195,82 +239,114 @@ class UvdarDecoder:
                 self._fresh += 1
                 labels[i] = -self._fresh
         for i, label in labels.items():
-            self._label[tracks[i].id] = label
-        return [labels[i] for i in members]
+            self._label[int(ids[i])] = label
+        return [labels[i] for i in members.tolist()]
 
     def process(self, image: NDArray[np.uint8], frame: int, t: float) -> TargetEstimates:
-        """Decode one frame (frames must come in order): the targets' estimates at it."""
-        return self._estimate(*self._follow(image, frame), frame, t)
+        """Decode one frame (in order of time ``t``, s): the targets' estimates at it.
+        ``frame`` labels the estimates (the frame's index in the input)."""
+        if self.clock.advance(t):
+            self._groups = self._follow(image)
+        return self._estimate(frame, t)
 
-    def update(self, image: NDArray[np.uint8], frame: int) -> None:
+    def update(self, image: NDArray[np.uint8], frame: int, t: float | None = None) -> None:
         """Follow the markers of one frame without estimating positions: for the frames of a
-        batch whose estimates nobody reads (the tracks and codes come out as with ``process``)."""
-        self._follow(image, frame)
+        batch whose estimates nobody reads (the tracks and codes come out as with ``process``).
+        ``t`` defaults to ``frame / fps``."""
+        if self.clock.advance(frame / self.fps if t is None else t):
+            self._groups = self._follow(image)
 
-    def _follow(self, image: NDArray[np.uint8],
-                frame: int) -> tuple[list[Track], NDArray[np.int64], dict[tuple[int, int], list[int]]]:
-        """Detection, tracking, code matching and instance labels of one frame: its tracks,
-        their codes, and the tracks of each (target, instance)."""
+    def skip(self, frame: int, t: float) -> TargetEstimates:
+        """A frame at ``t`` whose image must not be read (a repeated buffer): its bits are
+        unknown to the code matching; the estimates are those of the tracks as they are."""
+        self.clock.advance(t)
+        return self._estimate(frame, t)
+
+    def _follow(self, image: NDArray[np.uint8]) -> tuple[list[tuple[int, int]], NDArray[np.int64],
+                                                        NDArray[np.int64]]:
+        """Detection, tracking, code matching and instance labels of the frame at the clock's
+        grid frame. Returns the (target, instance) keys in order, the tracker rows of their
+        markers one key after another, and where each key's rows start (``(keys+1,)``)."""
+        slot = self.clock.slot
         blobs = self.detect(image)
-        tracks = self.tracker.update(frame, blobs)
-        codes, _ = self.matcher.match([tr.bits for tr in tracks])
-        shared = set(self.params.shared_targets)
-        if shared:  # the instance bookkeeping, for live tracks only
-            live = {tr.id for tr in tracks}
-            self._origin = {k: v for k, v in self._origin.items() if k in live}
-            self._streak = {k: v for k, v in self._streak.items() if k in live}
-            self._label = {k: v for k, v in self._label.items() if k in live}
-        by_target: dict[int, list[int]] = {}
-        for i, (tr, c) in enumerate(zip(tracks, codes)):
-            # A target's markers: identified tracks seen within the last few frames.
-            if c >= 0 and frame - tr.last_seen <= self.params.tracker.max_missed:
-                target = int(c) // self.signals
-                by_target.setdefault(target, []).append(i)
-                if shared and target not in shared:
-                    # Only a code read for a while names the marker's vehicle: a marker
-                    # whose code is changing matches other codes for a frame or two.
-                    last, run = self._streak.get(tr.id, (target, 0))
-                    run = run + 1 if last == target else 1
-                    self._streak[tr.id] = (target, run)
-                    if run >= self.params.origin_frames:
-                        self._origin[tr.id] = target
-                        self._label.pop(tr.id, None)
-        groups: dict[tuple[int, int], list[int]] = {}
-        for target, members in by_target.items():
-            labels = self._instances(tracks, members, frame) if target in shared else [target] * len(members)
-            for i, label in zip(members, labels):
-                groups.setdefault((target, label), []).append(i)
-        return tracks, codes, groups
+        tr = self.tracker
+        tr.update(slot, blobs)
+        m = self.matcher
+        ready = (slot - tr.start + 1 >= m.min_age) & tr.steady()
+        codes, _ = m.match_windows(tr.window(m.length), ready, tr.code)
+        tr.code = np.where(codes >= 0, codes, tr.code)
+        self._codes = codes
+        # A target's markers: identified tracks seen within the last few frames.
+        sel = np.nonzero((codes >= 0) & (slot - tr.last_seen <= self.params.tracker.max_missed))[0]
+        target = codes[sel] // self.signals
+        shared = self.params.shared_targets
+        if not shared:
+            order = np.argsort(target, kind="stable")
+            rows, target = sel[order], target[order]
+            starts = kernels.group_starts(target)
+            return [(int(k), int(k)) for k in target[starts[:-1]]], rows, starts
+        return self._shared_groups(sel, target, set(shared))
 
-    def _estimate(self, tracks: list[Track], codes: NDArray[np.int64],
-                  groups: dict[tuple[int, int], list[int]], frame: int, t: float) -> TargetEstimates:
-        """Position, covariance and range bound of each (target, instance) of ``groups``."""
-        targets, instances, pos, cov, count, shown, brightest = [], [], [], [], [], [], []
-        order = [i for _, members in sorted(groups.items()) for i in members]
-        all_bearings = (self.camera.unproject(np.array([tracks[i].predict(frame) for i in order]))
-                        if order else np.zeros((0, 3)))
-        bearing_of = dict(zip(order, all_bearings))
-        for (target, label), members in sorted(groups.items()):
-            bearings = np.array([bearing_of[i] for i in members])
-            ok = np.isfinite(bearings).all(axis=1)
-            if not ok.any():
-                continue
-            est = estimate_position(bearings[ok], self.model, self._bearing_std)
-            targets.append(target)
-            instances.append(label)
-            pos.append(est.position)
-            cov.append(est.covariance)
-            count.append(est.n_markers)
-            member_codes = codes[members]
-            shown.append(int(np.bincount(member_codes).argmax()))
-            if self.photometry is not None:
-                brightest.append(max(tracks[i].intensity for i in members))
-        n = len(targets)
-        bound = self.photometry.max_range(brightest) if brightest else np.full(n, np.inf)
-        return TargetEstimates(frame=frame, t=t, target=np.asarray(targets, dtype=np.int64),
-                               position=np.asarray(pos).reshape(n, 3),
-                               covariance=np.asarray(cov).reshape(n, 3, 3),
+    def _shared_groups(self, sel: NDArray[np.int64], target: NDArray[np.int64], shared: set[int]
+                       ) -> tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]]:
+        """``_follow``'s groups with the instance bookkeeping of shared codes."""
+        ids = self.tracker.ids
+        live = set(ids.tolist())
+        self._origin = {k: v for k, v in self._origin.items() if k in live}
+        self._streak = {k: v for k, v in self._streak.items() if k in live}
+        self._label = {k: v for k, v in self._label.items() if k in live}
+        by_target: dict[int, list[int]] = {}
+        for i, tgt in zip(sel.tolist(), target.tolist()):
+            by_target.setdefault(tgt, []).append(i)
+            if tgt not in shared:
+                # Only a code read for a while names the marker's vehicle: a marker
+                # whose code is changing matches other codes for a frame or two.
+                tid = int(ids[i])
+                last, run = self._streak.get(tid, (tgt, 0))
+                run = run + 1 if last == tgt else 1
+                self._streak[tid] = (tgt, run)
+                if run >= self.params.origin_frames:
+                    self._origin[tid] = tgt
+                    self._label.pop(tid, None)
+        pred = self.tracker.predict(self.clock.slot)
+        groups: dict[tuple[int, int], list[int]] = {}
+        for tgt, members in by_target.items():
+            rows = np.asarray(members, dtype=np.int64)
+            labels = self._instances(rows, pred) if tgt in shared else [tgt] * len(members)
+            for i, label in zip(members, labels):
+                groups.setdefault((tgt, label), []).append(i)
+        keys = sorted(groups)
+        rows = np.array([i for key in keys for i in groups[key]], dtype=np.int64)
+        starts = np.cumsum([0] + [len(groups[key]) for key in keys]).astype(np.int64)
+        return keys, rows, starts
+
+    def _estimate(self, frame: int, t: float) -> TargetEstimates:
+        """Position, covariance and range bound of each (target, instance) of the last frame
+        followed, from its markers' positions predicted at the clock's grid frame."""
+        keys, rows, starts = self._groups
+        tr = self.tracker
+        slot = self.clock.slot
+        uv = tr.uv[rows] + tr.velocity[rows] * (slot - tr.last_seen[rows])[:, None]
+        bearings = self._bearings.unproject(uv)
+        ok = np.isfinite(bearings).all(axis=1)  # markers off the model's domain carry no bearing
+        shown = kernels.group_mode(self._codes[rows], starts)
+        brightest = np.maximum.reduceat(tr.intensity[rows], starts[:-1]) if len(rows) else np.zeros(0)
+        if ok.all():
+            kept, count, inside = keys, np.diff(starts), starts
+        else:
+            group = np.repeat(np.arange(len(keys)), np.diff(starts))
+            count = np.bincount(group[ok], minlength=len(keys))
+            has = count > 0
+            kept = [k for k, h in zip(keys, has) if h]
+            count, shown, brightest = count[has], shown[has], brightest[has]
+            bearings = bearings[ok]
+            inside = np.concatenate([[0], np.cumsum(count)]).astype(np.int64)
+        n = len(kept)
+        pos, cov = estimate_positions(bearings, inside, self.model, self._bearing_std)
+        bound = self.photometry.max_range(brightest) if self.photometry is not None else np.full(n, np.inf)
+        return TargetEstimates(frame=frame, t=t, target=np.array([k[0] for k in kept], dtype=np.int64),
+                               position=pos, covariance=cov,
                                n_markers=np.asarray(count, dtype=np.int64),
-                               code=np.asarray(shown, dtype=np.int64),
-                               instance=np.asarray(instances, dtype=np.int64),
+                               code=shown.reshape(n),
+                               instance=np.array([k[1] for k in kept], dtype=np.int64),
                                range_max=np.asarray(bound, dtype=np.float64).reshape(n))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import islice
 from pathlib import Path
 
 import cv2
@@ -15,11 +16,15 @@ from tqdm import tqdm
 from uvdar.camera import CameraModel
 from uvdar.decode import TargetEstimates, UvdarDecoder
 from uvdar.detect import Blobs
+from uvdar.timing import frame_interval
 
 DECODE_COLUMNS = ["frame", "t", "camera", "target", "x", "y", "z", "cov_xx", "cov_xy", "cov_xz", "cov_yy",
                   "cov_yz", "cov_zz", "n_markers", "code"]
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm"}
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".webm"}
+
+
+PROBE_FRAMES = 120  # frames read at opening to infer a stamped input's frame interval
 
 
 @dataclass(frozen=True)
@@ -28,12 +33,18 @@ class FrameSource:
 
     path: Path
     kind: str  # video, images, rosbag
-    fps: float | None  # None where the input carries per-frame stamps only
+    fps: float | None  # the container's nominal frame rate; None where it has none
     count: int | None
     topic: str | None = None  # ROS bags: the image topic
+    interval: float | None = None  # s, the frame interval inferred from the first stamps (None: unstamped)
+
+    @property
+    def stamped(self) -> bool:
+        """Whether the frames carry timestamps (bag header or record stamps, container PTS)."""
+        return self.interval is not None
 
     def frames(self, color: bool = False) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
-        """(timestamp or None, 8-bit frame) in order: mono, or RGB ``(H,W,3)`` with ``color``."""
+        """(timestamp in s or None, 8-bit frame) in order: mono, or RGB ``(H,W,3)`` with ``color``."""
         if self.kind == "video":
             cap = cv2.VideoCapture(str(self.path))
             try:
@@ -41,7 +52,8 @@ class FrameSource:
                     ok, img = cap.read()
                     if not ok:
                         break
-                    yield None, _convert(img, "bgr", color)
+                    stamp = cap.get(cv2.CAP_PROP_POS_MSEC) * 1e-3 if self.stamped else None
+                    yield stamp, _convert(img, "bgr", color)
             finally:
                 cap.release()
         elif self.kind == "images":
@@ -68,8 +80,17 @@ def _images(folder: Path) -> list[Path]:
     return sorted(f for f in folder.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
 
 
+def _probe_interval(stamps: list[float]) -> float | None:
+    """The frame interval of the first stamps, or None where they carry no timing."""
+    try:
+        return frame_interval(stamps) if len(stamps) >= 2 else None
+    except ValueError:
+        return None
+
+
 def open_source(path: str | Path, topic: str | None = None) -> FrameSource:
-    """Open a video file, an image folder or a ROS1/ROS2 bag; ValueError naming what is wrong."""
+    """Open a video file, an image folder or a ROS1/ROS2 bag; ValueError naming what is wrong.
+    A stamped input's frame interval is inferred from its first ``PROBE_FRAMES`` stamps."""
     p = Path(path)
     if not p.exists():
         raise ValueError(f"{p}: no such input")
@@ -81,22 +102,28 @@ def open_source(path: str | Path, topic: str | None = None) -> FrameSource:
     if p.suffix == ".bag" or p.is_dir():
         if topic is None:
             raise ValueError(f"{p}: a ROS bag needs --topic")
-        return FrameSource(p, "rosbag", None, None, topic)
+        stamps = [stamp for stamp, _ in islice(_bag_frames(p, topic, decode=False), PROBE_FRAMES)]
+        return FrameSource(p, "rosbag", None, None, topic, _probe_interval(stamps))
     if p.suffix.lower() in VIDEO_SUFFIXES or p.is_file():
         cap = cv2.VideoCapture(str(p))
         ok = cap.isOpened()
         fps = cap.get(cv2.CAP_PROP_FPS) if ok else 0.0
         count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if ok else 0
-        first_ok = ok and cap.read()[0]
+        stamps = []
+        while ok and len(stamps) < PROBE_FRAMES and cap.grab():
+            stamps.append(cap.get(cv2.CAP_PROP_POS_MSEC) * 1e-3)
         cap.release()
-        if not first_ok:
+        if not stamps:
             raise ValueError(f"{p}: not a readable video (missing, truncated or corrupt)")
-        return FrameSource(p, "video", fps if fps and fps > 0 else None, count or None)
+        return FrameSource(p, "video", fps if fps and fps > 0 else None, count or None,
+                           interval=_probe_interval(stamps))
     raise ValueError(f"{p}: unknown input kind")
 
 
-def _bag_frames(path: Path, topic: str, color: bool = False
-                ) -> Iterator[tuple[float | None, NDArray[np.uint8]]]:
+def _bag_frames(path: Path, topic: str, color: bool = False, decode: bool = True
+                ) -> Iterator[tuple[float, NDArray[np.uint8] | None]]:
+    """(stamp in s, frame) of a bag's image topic: the message header's stamp where it has one,
+    else the bag's record time; ``decode`` False yields the stamps alone (frame None)."""
     try:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
@@ -116,27 +143,53 @@ def _bag_frames(path: Path, topic: str, color: bool = False
         for conn, stamp, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             empty = False
-            yield stamp * 1e-9, _image_message(msg, color)
+            header = getattr(msg, "header", None)
+            ns = int(header.stamp.sec) * 10**9 + int(header.stamp.nanosec) if header is not None else 0
+            yield (ns if ns > 0 else stamp) * 1e-9, (_image_message(msg, color) if decode else None)
         if empty:
             raise ValueError(f"{path}: topic '{topic}' holds no messages")
     finally:
         reader.close()
 
 
+MONO8 = ("mono8", "8UC1")
+MONO16 = ("mono16", "16UC1")
+COLOR8 = {"bgr8": ("bgr", 3), "rgb8": ("rgb", 3), "8UC3": ("bgr", 3), "bgra8": ("bgr", 4),
+          "rgba8": ("rgb", 4), "8UC4": ("bgr", 4)}
+# ROS Bayer names to OpenCV's demosaicing to BGR, as cv_bridge pairs them (OpenCV names the
+# pattern by the second row's first two pixels)
+BAYER8 = {"bayer_rggb8": cv2.COLOR_BayerBG2BGR, "bayer_bggr8": cv2.COLOR_BayerRG2BGR,
+          "bayer_gbrg8": cv2.COLOR_BayerGR2BGR, "bayer_grbg8": cv2.COLOR_BayerGB2BGR}
+ENCODINGS = (*MONO8, *MONO16, *COLOR8, *BAYER8)
+
+
 def _image_message(msg, color: bool = False) -> NDArray[np.uint8]:
+    """The 8-bit frame of a ``sensor_msgs/Image`` or ``CompressedImage``: mono as it is, 16-bit
+    mono scaled by 1/256 (as cv_bridge converts it), colour and Bayer to grey (or to RGB with
+    ``color``); any other encoding is refused, naming those it could read."""
     data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
-    if hasattr(msg, "encoding"):  # sensor_msgs/Image
-        h, w, step = int(msg.height), int(msg.width), int(msg.step)
-        img = data.reshape(h, step)
-        if msg.encoding in ("mono8", "8UC1"):
-            return _convert(np.ascontiguousarray(img[:, :w]), "bgr", color)
-        if msg.encoding in ("bgr8", "rgb8"):
-            return _convert(img[:, : 3 * w].reshape(h, w, 3), msg.encoding[:3], color)
-        raise ValueError(f"unsupported image encoding '{msg.encoding}'")
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)  # CompressedImage
-    if img is None:
-        raise ValueError("corrupt compressed image message")
-    return _convert(img, "bgr", color)
+    if not hasattr(msg, "encoding"):  # CompressedImage: JPEG or PNG, 8 or 16 bit
+        img = cv2.imdecode(data, cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise ValueError(f"corrupt or unsupported compressed image ('{getattr(msg, 'format', '?')}')")
+        return _convert(img, "bgr", color)
+    h, w, step, enc = int(msg.height), int(msg.width), int(msg.step), str(msg.encoding)
+    if enc not in ENCODINGS:
+        raise ValueError(f"unsupported image encoding '{enc}' (reads {', '.join(ENCODINGS)})")
+    if len(data) < h * step:
+        raise ValueError(f"image message of {len(data)} bytes is short of {h} rows of {step}")
+    rows = data[: h * step].reshape(h, step)
+    if enc in MONO8:
+        return _convert(np.ascontiguousarray(rows[:, :w]), "bgr", color)
+    if enc in MONO16:
+        big = bool(getattr(msg, "is_bigendian", 0))
+        wide = np.ascontiguousarray(rows[:, : 2 * w]).view(">u2" if big else "<u2")
+        return _convert((wide >> 8).astype(np.uint8), "bgr", color)
+    if enc in BAYER8:
+        return _convert(cv2.cvtColor(np.ascontiguousarray(rows[:, :w]), BAYER8[enc]), "bgr", color)
+    order, channels = COLOR8[enc]
+    img = np.ascontiguousarray(rows[:, : channels * w].reshape(h, w, channels)[:, :, :3])
+    return _convert(img, order, color)
 
 
 def rows(est: TargetEstimates, camera: str) -> list[list]:
@@ -176,52 +229,66 @@ def annotate(image: NDArray[np.uint8], blobs: Blobs, decoder: UvdarDecoder, est:
 class DecodeSummary:
     """What ``decode_file`` did."""
 
-    frames: int
-    rows: int
-    gaps: list[tuple[int, float]]  # (frame, seconds missing before it)
+    frames: int  # frames read
+    rows: int  # CSV rows written
+    interval: float  # s, the nominal frame interval the frames were placed by
+    gaps: list[tuple[int, int]]  # (frame index as read, camera frames missing before it)
+    repeated: int  # frames at the time of the frame before them (duplicates), read as nothing new
+    saturated: int  # frames without headroom above their background
+
+    @property
+    def dropped(self) -> int:
+        """Camera frames missing from the input."""
+        return sum(n for _, n in self.gaps)
 
 
-def decode_file(source: FrameSource, decoder: UvdarDecoder, out_csv: Path, fps: float | None,
-                camera_name: str = "camera", video: Path | None = None,
-                progress: bool = True) -> DecodeSummary:
+def nominal_rate(source: FrameSource, fps: float | None) -> float:
+    """The frame rate (Hz) to place ``source``'s frames by: ``fps`` where given, else the one
+    inferred from the input's stamps, else its container's; ValueError when it has none."""
+    if fps is not None:
+        if not fps > 0:
+            raise ValueError(f"--fps must be positive, got {fps}")
+        return float(fps)
+    if source.interval is not None:
+        return 1.0 / source.interval
+    if source.fps is not None:
+        return float(source.fps)
+    raise ValueError(f"{source.path}: the input has no timing: give --fps")
+
+
+def decode_file(source: FrameSource, decoder: UvdarDecoder, out_csv: Path, camera_name: str = "camera",
+                video: Path | None = None, progress: bool = True) -> DecodeSummary:
     """Decode every frame of ``source`` into ``out_csv`` (written under a partial name, renamed
-    when complete). Timestamp gaps longer than 1.5 frame periods are reported, and the frame
-    counter skips the missing frames so that the blink codes stay aligned."""
-    rate = fps or source.fps
-    if rate is None:
-        if source.kind != "rosbag":
-            raise ValueError(f"{source.path}: the input has no timing: give --fps")
+    when complete). Frames are placed by their stamps (from the first frame's) where the input
+    has them, else at ``frame / decoder.fps``; the decoder sees lost frames as gaps in the codes
+    and repeated stamps as repeats. ``frame`` in the CSV is the frame's index as read."""
     tmp = out_csv.with_name(out_csv.name + ".partial")
     writer = None
     n_rows, n_frames, gaps = 0, 0, []
-    frame_index, t0, last_t = -1, None, None
+    t0 = None
+    clock = decoder.clock
     bar = tqdm(total=source.count, desc=f"decode {source.path.name}", unit="frame", disable=not progress)
     try:
         with tmp.open("w", newline="") as fh:
             out = csv.writer(fh)
             out.writerow(DECODE_COLUMNS)
-            for stamp, image in source.frames():
+            for index, (stamp, image) in enumerate(source.frames()):
                 if stamp is None:
-                    frame_index += 1
-                    t = frame_index / rate
+                    t = index / decoder.fps
                 else:
                     t0 = stamp if t0 is None else t0
                     t = stamp - t0
-                    period = 1.0 / rate if rate else None
-                    if last_t is not None and period is not None and t - last_t > 1.5 * period:
-                        missing = int(round((t - last_t) / period)) - 1
-                        gaps.append((frame_index + 1, t - last_t - period))
-                        frame_index += missing
-                    frame_index += 1
-                    last_t = t
-                est = decoder.process(image, frame_index, t)
+                dropped = clock.dropped
+                est = decoder.process(image, index, t)
+                if clock.dropped > dropped:
+                    gaps.append((index, clock.dropped - dropped))
                 for row in rows(est, camera_name):
                     out.writerow(row)
                     n_rows += 1
                 if video is not None:
-                    frame_bgr = annotate(image, decoder.detect(image), decoder, est, decoder.camera)
+                    frame_bgr = annotate(image, decoder.blobs, decoder, est, decoder.camera)
                     if writer is None:
-                        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), rate or 30.0,
+                        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), decoder.fps,
                                                  (image.shape[1], image.shape[0]))
                     writer.write(frame_bgr)
                 n_frames += 1
@@ -234,4 +301,4 @@ def decode_file(source: FrameSource, decoder: UvdarDecoder, out_csv: Path, fps: 
         if writer is not None:
             writer.release()
         tmp.unlink(missing_ok=True)
-    return DecodeSummary(n_frames, n_rows, gaps)
+    return DecodeSummary(n_frames, n_rows, clock.interval, gaps, clock.repeated, decoder.saturated_frames)

@@ -2,9 +2,11 @@
 
 A track follows one marker in the image with a constant-velocity prediction (pixels per
 frame), gating and a one-to-one assignment (Hungarian); it survives the frames in which
-its LED is dark, and records one bit per frame: 1 when its marker was seen, 0 when not.
-Code identification matches those bits against the code set: bit sequences by cyclic
-matching with a bit-error allowance, frequencies by the period of the on/off pattern.
+its LED is dark, and records one bit per frame: 1 when its marker was seen, 0 when not,
+and ``UNKNOWN`` for a frame the camera took but the input lost (frame indices are the
+camera's frame grid, ``uvdar.timing``). Code identification matches those bits against
+the code set: bit sequences by cyclic matching with a bit-error allowance, unknown bits
+as erasures, frequencies by the period of the on/off pattern.
 """
 
 from __future__ import annotations
@@ -16,10 +18,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
+from uvdar import kernels
 from uvdar.detect import Blobs
 from uvdar.markers import CodeSet
 
 Vec = NDArray[np.float64]
+
+UNKNOWN = -1  # the bit of a frame the input lost
+_SIGN = np.array([0.0, -1.0, 1.0])  # UNKNOWN, 0, 1 (indexed by bit + 1) as matched
 
 
 @dataclass
@@ -30,7 +36,7 @@ class Track:
     uv: Vec  # (2,) px at the last sighting
     velocity: Vec  # (2,) px per frame
     last_seen: int  # frame index
-    bits: list[int] = field(default_factory=list)  # one per frame since the track started
+    bits: list[int] = field(default_factory=list)  # one per frame since the track started: 1, 0, UNKNOWN
     hits: int = 1
     intensity: float = 0.0  # DN, the blob's summed intensity at the last sighting
 
@@ -47,112 +53,225 @@ class TrackerParams:
     history: int = 64  # bits kept per track
     alpha: float = 0.6  # position smoothing of the alpha-beta filter
     beta: float = 0.3  # velocity smoothing
+    max_tracks: int = 256  # live tracks at most (salt noise, glitter): new ones wait for room
+    smoothing: float = 0.3  # weight of a sighting's innovation in the track's jitter (EWMA of its square)
+    max_jitter: float = 3.0  # px, RMS innovation above which a track's code is not read: a LED's track
+    # follows it within a px or two, a track strung through noise pixels jumps within the gate
 
 
 class MarkerTracker:
-    """Tracks of all markers of one camera."""
+    """Tracks of all markers of one camera, as arrays (one row per live track, oldest first).
+
+    ``bits`` is a ring of the last ``history`` frames per track (column ``frame % history``);
+    ``window(n)`` reads the last n frames of every track at once.
+    """
 
     def __init__(self, params: TrackerParams | None = None) -> None:
         self.params = params or TrackerParams()
-        self.tracks: list[Track] = []
-        self._next_id = 0
         self.frame: int | None = None
+        self._next_id = 0
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.uv = np.zeros((0, 2))  # px at the last sighting
+        self.velocity = np.zeros((0, 2))  # px per frame
+        self.last_seen = np.zeros(0, dtype=np.int64)
+        self.start = np.zeros(0, dtype=np.int64)  # frame each track began
+        self.hits = np.zeros(0, dtype=np.int64)
+        self.intensity = np.zeros(0)  # DN, the blob's summed intensity at the last sighting
+        self.code = np.zeros(0, dtype=np.int64)  # the code each track showed last (-1: none), for the matcher
+        self.jitter2 = np.zeros(0)  # px^2, EWMA of the squared innovation (new tracks: (gate / 2)^2)
+        self.bits = np.zeros((0, self.params.history), dtype=np.int8)
 
-    def update(self, frame: int, blobs: Blobs) -> list[Track]:
-        """Fuse the markers detected in ``frame``; returns the live tracks."""
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def predict(self, frame: int) -> Vec:
+        """Predicted pixels ``(n,2)`` of every track at ``frame``."""
+        return self.uv + self.velocity * (frame - self.last_seen)[:, None]
+
+    def window(self, length: int) -> NDArray[np.int8]:
+        """The last ``length`` bits (at most ``history``) of every track, ``(n, length)``, oldest
+        first; frames before a track began are ``UNKNOWN``."""
+        if length > self.params.history:
+            raise ValueError(f"a window of {length} frames exceeds the tracks' history "
+                             f"({self.params.history})")
+        frames = (self.frame or 0) - length + 1 + np.arange(length)
+        return self.bits[:, frames % self.params.history]  # a new track's row starts all UNKNOWN
+
+    def steady(self) -> NDArray[np.bool_]:
+        """Tracks that follow one marker (RMS innovation within ``max_jitter``)."""
+        return self.jitter2 <= self.params.max_jitter ** 2
+
+    @property
+    def tracks(self) -> list[Track]:
+        """The live tracks as objects (a snapshot: for inspection and drawing)."""
+        out = []
+        for i in range(len(self)):
+            age = min(int(self.frame - self.start[i]) + 1, self.params.history)
+            bits = self.window(age)[i].tolist() if age > 0 else []
+            out.append(Track(int(self.ids[i]), self.uv[i].copy(), self.velocity[i].copy(),
+                             int(self.last_seen[i]), bits, int(self.hits[i]), float(self.intensity[i])))
+        return out
+
+    def update(self, frame: int, blobs: Blobs) -> None:
+        """Fuse the markers detected in ``frame`` (an index of the camera's frame grid: frames
+        skipped since the last update are lost frames, their bits ``UNKNOWN``)."""
         p = self.params
         if self.frame is not None and frame <= self.frame:
             raise ValueError(f"frame {frame} is not after the last one ({self.frame})")
         gap = 1 if self.frame is None else frame - self.frame
         self.frame = frame
-        for tr in self.tracks:  # frames skipped since the last update count as dark
-            tr.bits.extend([0] * (gap - 1))
-        matched_tracks: set[int] = set()
-        matched_blobs: set[int] = set()
-        if self.tracks and len(blobs):
-            pred = np.array([tr.predict(frame) for tr in self.tracks])
-            cost = np.linalg.norm(pred[:, None, :] - blobs.uv[None, :, :], axis=2)
-            big = 1e6
-            rows, cols = linear_sum_assignment(np.where(cost <= p.gate, cost, big))
-            for r, c in zip(rows, cols):
-                if cost[r, c] <= p.gate:
-                    tr = self.tracks[r]
-                    dt = frame - tr.last_seen
-                    resid = blobs.uv[c] - tr.predict(frame)
-                    tr.uv = tr.predict(frame) + p.alpha * resid
-                    tr.velocity = tr.velocity + p.beta * resid / max(dt, 1)
-                    tr.last_seen = frame
-                    tr.intensity = float(blobs.intensity[c])
-                    tr.bits.append(1)
-                    tr.hits += 1
-                    matched_tracks.add(r)
-                    matched_blobs.add(c)
-        for i, tr in enumerate(self.tracks):
-            if i not in matched_tracks:
-                tr.bits.append(0)
-        for tr in self.tracks:
-            del tr.bits[:-p.history]
-        self.tracks = [tr for tr in self.tracks if frame - tr.last_seen <= p.max_missed]
-        for c in range(len(blobs)):
-            if c not in matched_blobs:
-                self.tracks.append(Track(self._next_id, blobs.uv[c].copy(), np.zeros(2), frame, [1],
-                                         intensity=float(blobs.intensity[c])))
-                self._next_id += 1
-        return self.tracks
+        hist = p.history
+        if gap > 1 and len(self):
+            lost = (frame - np.arange(1, min(gap, hist + 1))) % hist
+            self.bits[:, lost] = UNKNOWN
+        col = frame % hist
+        self.bits[:, col] = 0
+        matched = np.zeros(len(blobs), dtype=bool)
+        if len(self) and len(blobs):
+            pred = self.predict(frame)
+            r, c, dist, simple = kernels.gated_pairs(pred, blobs.uv, p.gate)
+            if len(r) and not simple:  # markers contend for tracks: the optimal assignment
+                rows_in, cols_in, sub = kernels.pair_matrix(r, c, dist, len(self), len(blobs), 1e6)
+                r_opt, c_opt = linear_sum_assignment(sub)
+                good = sub[r_opt, c_opt] <= p.gate
+                r, c = rows_in[r_opt[good]], cols_in[c_opt[good]]
+            if len(r):
+                dt = np.maximum(frame - self.last_seen[r], 1)
+                resid = blobs.uv[c] - pred[r]
+                self.jitter2[r] += p.smoothing * ((resid**2).sum(axis=1) - self.jitter2[r])
+                self.uv[r] = pred[r] + p.alpha * resid
+                self.velocity[r] += p.beta * resid / dt[:, None]
+                self.last_seen[r] = frame
+                self.intensity[r] = blobs.intensity[c]
+                self.bits[r, col] = 1
+                self.hits[r] += 1
+                matched[c] = True
+        alive = frame - self.last_seen <= p.max_missed
+        if not alive.all():
+            self._keep(alive)
+        new = np.nonzero(~matched)[0]
+        room = max(p.max_tracks - len(self), 0)
+        if len(new) > room:  # more markers than tracks allowed: the brightest start tracks
+            new = np.sort(new[np.argsort(-blobs.intensity[new], kind="stable")[:room]])
+        if len(new):
+            k = len(new)
+            bits = np.full((k, hist), UNKNOWN, dtype=np.int8)
+            bits[:, col] = 1
+            self.ids = np.concatenate([self.ids, self._next_id + np.arange(k)])
+            self._next_id += k
+            self.uv = np.concatenate([self.uv, blobs.uv[new]])
+            self.velocity = np.concatenate([self.velocity, np.zeros((k, 2))])
+            self.last_seen = np.concatenate([self.last_seen, np.full(k, frame)])
+            self.start = np.concatenate([self.start, np.full(k, frame)])
+            self.hits = np.concatenate([self.hits, np.ones(k, dtype=np.int64)])
+            self.intensity = np.concatenate([self.intensity, blobs.intensity[new]])
+            self.code = np.concatenate([self.code, np.full(k, -1)])
+            self.jitter2 = np.concatenate([self.jitter2, np.full(k, (p.gate / 2) ** 2)])
+            self.bits = np.concatenate([self.bits, bits])
+
+    def _keep(self, rows: NDArray[np.bool_]) -> None:
+        for name in ("ids", "uv", "velocity", "last_seen", "start", "hits", "intensity", "code", "jitter2",
+                     "bits"):
+            setattr(self, name, getattr(self, name)[rows])
 
 
 class CodeMatcher(Protocol):
-    """Reads code indices from tracks' bit histories."""
+    """Reads code indices from tracks' recent bits."""
 
-    def match(self, bits: list[list[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Best code index per history (-1: none yet) and its bit errors."""
+    length: int  # frames of history read
+    min_age: int  # frames a track needs before it can be read
+
+    def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
+                      prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Best code index per ``(n, length)`` window of bits (1, 0, ``UNKNOWN``; -1: none) and
+        its bit errors, for the ``ready`` rows; ``prior`` (n,): the code each track showed
+        before (-1: none), which a matcher may keep while it still fits."""
+        ...
+
+    def match(self, bits: list[list[int]], prior: NDArray[np.int64] | None = None
+              ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``match_windows`` of bit histories given as lists."""
         ...
 
 
-class SequenceMatcher:
-    """Cyclic matching of the last L frames' bits against every rotation of every code.
+def _windows(bits: list[list[int]], length: int) -> NDArray[np.int8]:
+    """Bit histories as ``(n, length)`` windows of their last bits, ``UNKNOWN`` before the start."""
+    out = np.full((len(bits), length), UNKNOWN, dtype=np.int8)
+    for i, b in enumerate(bits):
+        tail = b[-length:]
+        if tail:
+            out[i, length - len(tail):] = tail
+    return out
 
-    L is one code period in frames: the code length times ``fps / codes.bit_rate`` (a camera
-    faster than the LEDs' bit rate sees each bit on several frames), which must be a whole
-    number of frames.
+
+class SequenceMatcher:
+    """Cyclic matching of the last W frames' bits against the code set seen at every phase.
+
+    A frame at time k / fps sees bit ``floor(k bit_rate / fps + phase) mod L`` of a code of L
+    bits, so one window of W frames (one code period, W = L fps / bit_rate, at least L) is
+    compared with every code at every phase at which the window's pattern differs: the L
+    rotations when the camera runs at the bit rate, ``fps / bit_rate`` times as many for a
+    camera that is a whole multiple faster, and the distinct sampled patterns for any other
+    ratio (a camera slower than the bit rate samples an aliased pattern; two codes alike
+    there cannot be told apart and match neither).
+
+    Unknown bits (frames the input lost) are erasures: the bit errors count over the known
+    bits, a window needs ``min_known`` of them, and the best code must have fewer errors than
+    every other code. A track's ``prior`` code (the one it showed before) is kept while it
+    fits as well as the best, so a window made ambiguous by lost frames does not lose it.
     """
 
-    def __init__(self, codes: CodeSet, max_errors: int = 1, fps: float | None = None) -> None:
+    def __init__(self, codes: CodeSet, max_errors: int = 1, fps: float | None = None,
+                 min_known: float = 0.75) -> None:
         if codes.bits is None:
             raise ValueError("SequenceMatcher needs bit-sequence codes")
         lengths = {len(b) for b in codes.bits}
         if len(lengths) != 1:
             raise ValueError("all codes of a set must have the same length")
         bits_len = lengths.pop()
-        ratio = 1.0 if fps is None else fps / codes.bit_rate
-        period = bits_len * ratio
-        if abs(period - round(period)) > 1e-6 or ratio < 1 - 1e-9:
-            raise ValueError(f"a code period of {bits_len} bits at {codes.bit_rate} bit/s is "
-                             f"{period:.3f} frames at {fps} fps: it must be a whole number, at "
-                             "least one frame per bit")
-        self.length = int(round(period))
-        self.max_errors = int(np.ceil(max_errors * ratio))
-        frame_bit = (np.arange(self.length) / ratio).astype(int)  # the bit each frame sees
-        sampled = [np.asarray(b, float)[frame_bit] for b in codes.bits]
-        rot = [np.roll(b * 2 - 1, -k) for b in sampled for k in range(self.length)]
-        self._rotations = np.stack(rot)  # (codes * L, L) in {-1, +1}
-        self._code_of = np.repeat(np.arange(len(codes.bits)), self.length)
+        ratio = 1.0 if fps is None else fps / codes.bit_rate  # frames per bit
+        if not ratio > 0:
+            raise ValueError(f"frame rate {fps} must be positive")
+        whole = abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
+        self.length = int(round(bits_len * ratio)) if whole else int(np.ceil(bits_len * max(ratio, 1.0)))
+        self.max_errors = int(np.ceil(max_errors * max(ratio, 1.0)))
+        self.min_known = int(np.ceil(min_known * self.length))
+        k = np.arange(self.length)
+        # Phases within a bit at which some frame of the window crosses a bit edge: one
+        # phase between each pair of consecutive crossings gives every distinct pattern.
+        edges = np.unique(np.round(np.mod(-k / ratio, 1.0), 9))
+        mids = (edges + np.append(edges[1:], edges[0] + 1.0)) / 2
+        phases = (np.arange(bits_len)[:, None] + mids[None, :]).ravel()
+        frame_bit = np.floor(k[None, :] / ratio + phases[:, None]).astype(np.int64) % bits_len
+        table = np.stack([np.asarray(b, float) * 2 - 1 for b in codes.bits])  # (codes, L) in {-1, +1}
+        self.min_age = self.length
+        self.codes, self._phases = len(codes.bits), len(phases)
+        self._templates = table[:, frame_bit].reshape(-1, self.length)  # (codes * phases, W)
 
-    def match(self, bits: list[list[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        n = len(bits)
+    def match(self, bits: list[list[int]], prior: NDArray[np.int64] | None = None
+              ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``match_windows`` of bit histories given as lists (a history needs one period)."""
+        ready = np.array([len(b) >= self.min_age for b in bits], dtype=bool)
+        return self.match_windows(_windows(bits, self.length), ready, prior)
+
+    def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
+                      prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Best code per window (-1: not ready, or no unique match) and its bit errors."""
+        n = len(windows)
         code = np.full(n, -1, dtype=np.int64)
         errors = np.full(n, self.length, dtype=np.int64)
-        ready = [i for i, b in enumerate(bits) if len(b) >= self.length]
-        if not ready:
+        idx = np.nonzero(ready)[0]
+        if len(idx) == 0:
             return code, errors
-        h = np.array([bits[i][-self.length:] for i in ready], dtype=float) * 2 - 1  # (r, L)
-        score = h @ self._rotations.T  # L - 2 * hamming
-        best = np.argmax(score, axis=1)
-        ham = ((self.length - score[np.arange(len(ready)), best]) / 2).astype(np.int64)
-        ok = ham <= self.max_errors
-        idx = np.asarray(ready)
-        code[idx[ok]] = self._code_of[best[ok]]
-        errors[idx] = ham
+        raw = windows if len(idx) == n else windows[idx]  # (r, W): 1, 0, UNKNOWN
+        score = _SIGN[raw + 1] @ self._templates.T  # on +1, off -1, unknown 0
+        known = self.length - np.count_nonzero(raw < 0, axis=1)
+        before = (np.full(len(idx), -1, dtype=np.int64) if prior is None
+                  else np.asarray(prior, dtype=np.int64)[idx])
+        found, err = kernels.best_codes(score, known, self.codes, self._phases, self.max_errors,
+                                        self.min_known, before)
+        code[idx] = found
+        errors[idx] = err
         return code, errors
 
 
@@ -168,21 +287,38 @@ class FrequencyMatcher:
         self.window = window
         self.tolerance = tolerance
 
-    def estimate(self, bits: list[int]) -> float | None:
-        """Frequency (Hz) of a bit history: rising edges per second over the window."""
-        b = np.asarray(bits[-self.window:], dtype=np.int8)
-        if len(b) < 8:
+    @property
+    def length(self) -> int:
+        return self.window
+
+    min_age = 8
+
+    def estimate(self, bits: list[int] | NDArray[np.int8]) -> float | None:
+        """Frequency (Hz) of a bit history: rising edges per second over the window (an edge
+        across unknown bits counts at the first known on-bit after them)."""
+        window = np.asarray(bits[-self.window:], dtype=np.int8)
+        where = np.nonzero(window >= 0)[0]
+        if len(where) < self.min_age:
             return None
-        rises = np.nonzero(np.diff(b) == 1)[0]
+        b = window[where]
+        rises = where[1:][np.diff(b) == 1]
         if len(rises) >= 2:
             return self.fps * (len(rises) - 1) / (rises[-1] - rises[0])
         return None
 
-    def match(self, bits: list[list[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        code = np.full(len(bits), -1, dtype=np.int64)
-        err = np.zeros(len(bits), dtype=np.int64)
-        for i, b in enumerate(bits):
-            f = self.estimate(b)
+    def match(self, bits: list[list[int]], prior: NDArray[np.int64] | None = None
+              ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """``match_windows`` of bit histories given as lists."""
+        ready = np.array([len(b) >= self.min_age for b in bits], dtype=bool)
+        return self.match_windows(_windows(bits, self.window), ready, prior)
+
+    def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
+                      prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Nearest code frequency per window (-1: none within the tolerance)."""
+        code = np.full(len(windows), -1, dtype=np.int64)
+        err = np.zeros(len(windows), dtype=np.int64)
+        for i in np.nonzero(ready)[0]:
+            f = self.estimate(windows[i])
             if f is None:
                 continue
             k = int(np.argmin(np.abs(self.freq - f)))

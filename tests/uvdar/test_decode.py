@@ -53,31 +53,31 @@ def test_detectors_agree_with_truth_on_rendered_frames():
     assert len(gaps) > 100 and np.median(gaps) < 0.3
 
 
-def test_sparse_components_label_as_a_graph_search_does():
-    """The run-based labelling of bright pixels against scipy's connected components of the
+def test_components_label_as_a_graph_search_does():
+    """The union-find labelling of bright pixels against scipy's connected components of the
     8-neighbour graph: the same components, numbered the same (raster order of their first
-    pixel), from sparse dots to dense noise and large blobs."""
+    pixel), from sparse dots to dense noise, large blobs and skipped rows."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from uvdar.detect import _sparse_components
+    from uvdar.kernels import components
 
     rng = np.random.default_rng(0)
     for density in (0.01, 0.05, 0.2, 0.45, 0.7):
         img = rng.random((40, 60)) < density
         img[5:15, 10:25] = True  # a blob ten rows tall
-        vs, us = np.nonzero(img)
-        shuffle = rng.permutation(len(us))
-        us, vs = us[shuffle].astype(np.int64), vs[shuffle].astype(np.int64)
+        img[20:22] = False  # rows without pixels between rows with them
+        vs, us = np.nonzero(img)  # raster order
+        us, vs = us.astype(np.int64), vs.astype(np.int64)
         near = (np.abs(us[:, None] - us[None]) <= 1) & (np.abs(vs[:, None] - vs[None]) <= 1)
         count, labels = connected_components(coo_matrix(near), directed=False)
         first = np.full(count, np.inf)  # raster index of each component's first pixel
         np.minimum.at(first, labels, vs * 60 + us)
         expected = np.argsort(np.argsort(first))[labels]
-        n, found = _sparse_components(us, vs, 60)
+        n, found = components(us, vs)
         assert n == count
         np.testing.assert_array_equal(found, expected)
-    n, found = _sparse_components(np.zeros(0, np.int64), np.zeros(0, np.int64), 60)
+    n, found = components(np.zeros(0, np.int64), np.zeros(0, np.int64))
     assert n == 0 and len(found) == 0
 
 
@@ -178,8 +178,24 @@ def test_camera_faster_than_the_bit_rate():
     t = (np.arange(36) + 0.5 + 7) / 60.0
     found, _ = matcher.match([list(codes.is_on(k, t).astype(int)) for k in range(len(codes))])
     np.testing.assert_array_equal(found, np.arange(len(codes)))
-    with pytest.raises(ValueError, match="whole number"):
-        SequenceMatcher(CodeSet(bits=load_codes().bits, bit_rate=50.0), fps=60.0)  # 21.6 frames
+
+
+@pytest.mark.parametrize(("bit_rate", "least_read"), [(50.0, 1.0), (45.0, 1.0), (75.0, 0.9), (120.0, 0.7)],
+                         ids=["1.2-frames-per-bit", "1.33-frames-per-bit", "slower-0.8", "slower-0.5"])
+def test_cameras_at_any_rate_read_the_codes_and_never_misread(bit_rate, least_read):
+    """A camera at 60 fps and LEDs at other bit rates (a non-whole number of frames per bit, or
+    fewer frames than bits: an aliased pattern) at random phases: every code read is right; a
+    faster camera reads them all, a slower one those its samples tell apart."""
+    codes = CodeSet(bits=load_codes().bits, bit_rate=bit_rate)
+    matcher = SequenceMatcher(codes, max_errors=1, fps=60.0)
+    rng = np.random.default_rng(1)
+    read = []
+    for _ in range(10):
+        t = rng.uniform(0, 10) + np.arange(matcher.length) / 60.0
+        found, _ = matcher.match([list(codes.is_on(k, t).astype(int)) for k in range(len(codes))])
+        assert np.all((found == np.arange(len(codes))) | (found == -1))
+        read.append(np.mean(found >= 0))
+    assert np.mean(read) >= least_read
 
 
 def test_rig_fusion_weights_by_information():
@@ -248,7 +264,7 @@ def test_frames_nobody_reads_can_skip_the_estimates():
     for k, f in enumerate(frames):
         full = every.process(f.image, k, f.t)
         if k % 6 != 5:
-            some.update(f.image, k)
+            some.update(f.image, k, f.t)
             continue
         part = some.process(f.image, k, f.t)
         read += len(part)

@@ -46,7 +46,11 @@ def test_video_and_image_folder_decode_alike(rendered, tmp_path):
                    "--video", str(tmp_path / "annotated.mp4")]) == 0
     assert decode([str(rendered / "png" / "left"), "--fps", "60", "--out", str(tmp_path / "i.csv")]) == 0
     video, images = read(tmp_path / "v.csv"), read(tmp_path / "i.csv")
-    assert video[0] == COLUMNS and video == images  # lossless video and PNGs give the same rows
+    assert video[0] == COLUMNS and len(video) == len(images)
+    # Lossless video and PNGs give the same rows; the video's times are its container's
+    # stamps (Matroska: whole ms), the folder's frame / fps.
+    assert [r[:1] + r[2:] for r in video] == [r[:1] + r[2:] for r in images]
+    assert max(abs(float(a[1]) - float(b[1])) for a, b in zip(video[1:], images[1:])) <= 0.0005
     assert len(video) > 100
     assert {r[3] for r in video[1:]} >= {"0", "2"}  # targets of the left camera
     cap = cv2.VideoCapture(str(tmp_path / "annotated.mp4"))
@@ -76,7 +80,11 @@ def test_ros2_bag_with_gaps(rendered, tmp_path):
     out = tmp_path / "bag.csv"
     assert decode([str(bag), "--topic", "/uvdar/image", "--fps", "60", "--out", str(out)]) == 0
     rows = read(out)
-    assert len(rows) > 100 and not any(r[0] in ("50", "51") for r in rows[1:])
+    assert len(rows) > 100
+    # ``frame`` counts the frames as read; ``t`` keeps the stamps' gap (frames 50, 51 lost).
+    at_50 = {float(r[1]) for r in rows[1:] if r[0] == "50"}
+    assert at_50 and all(abs(t - 52 / 60) < 1e-6 for t in at_50)
+    assert max(int(r[0]) for r in rows[1:]) <= 117
 
 
 def corrupt_video(d):

@@ -1,0 +1,321 @@
+"""Compiled loops (numba) of the decoder's per-frame work on few items: the bright pixels of
+a frame, its blobs, a target's markers. Each is the loop its docstring's maths spells out;
+the numpy versions they replace are the tests' references (``tests/uvdar``). Compiled on
+first use and cached beside this file."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+Vec = NDArray[np.float64]
+
+
+@njit(cache=True)
+def _find(parent: NDArray[np.int64], i: int) -> int:
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:  # path compression
+        parent[i], i = root, parent[i]
+    return root
+
+
+@njit(cache=True)
+def _union(parent: NDArray[np.int64], a: int, b: int) -> None:
+    ra, rb = _find(parent, a), _find(parent, b)
+    if ra < rb:
+        parent[rb] = ra
+    elif rb < ra:
+        parent[ra] = rb
+
+
+@njit(cache=True)
+def components(us: NDArray[np.int64], vs: NDArray[np.int64]) -> tuple[int, NDArray[np.int64]]:
+    """8-connected components of pixels ``(u, v)`` given in raster order: (count, label per
+    pixel, 0-based, numbered in raster order of each component's first pixel). Union-find:
+    each pixel joins its left neighbour and its three neighbours in the row above, found by a
+    pointer that walks that row's pixels."""
+    n = len(us)
+    parent = np.arange(n)
+    row_start = 0  # first pixel of the current row
+    above_start, above_end = 0, 0  # pixels of the row above the current one (end exclusive)
+    p = 0
+    for i in range(n):
+        if i > 0 and vs[i] != vs[i - 1]:
+            if vs[i] == vs[i - 1] + 1:
+                above_start, above_end = row_start, i
+            else:
+                above_start, above_end = i, i
+            row_start = i
+            p = above_start
+        u = us[i]
+        if i > row_start and us[i - 1] == u - 1:
+            _union(parent, i - 1, i)
+        while p < above_end and us[p] < u - 1:
+            p += 1
+        q = p
+        while q < above_end and us[q] <= u + 1:
+            _union(parent, q, i)
+            q += 1
+    labels = np.empty(n, dtype=np.int64)
+    label_of = np.full(n, -1, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        r = _find(parent, i)
+        if label_of[r] < 0:
+            label_of[r] = count
+            count += 1
+        labels[i] = label_of[r]
+    return count, labels
+
+
+@njit(cache=True)
+def measure(img: NDArray[np.uint8], level: NDArray[np.uint8], tile: int, us: NDArray[np.int64],
+            vs: NDArray[np.int64], labels: NDArray[np.int64], count: int
+            ) -> tuple[Vec, Vec, NDArray[np.int64], NDArray[np.int64]]:
+    """Per component: intensity-weighted centroid ``(n,2)`` (weights: the pixel above its
+    cell's background, + 1e-6), summed weight (DN), area (px) and peak (DN)."""
+    sums = np.zeros(count)
+    su = np.zeros(count)
+    sv = np.zeros(count)
+    area = np.zeros(count, dtype=np.int64)
+    peak = np.zeros(count, dtype=np.int64)
+    for i in range(len(us)):
+        u, v, k = us[i], vs[i], labels[i]
+        value = np.int64(img[v, u])
+        w = max(float(value) - float(level[v // tile, u // tile]), 0.0) + 1e-6
+        sums[k] += w
+        su[k] += w * u
+        sv[k] += w * v
+        area[k] += 1
+        if value > peak[k]:
+            peak[k] = value
+    cent = np.empty((count, 2))
+    for k in range(count):
+        cent[k, 0] = su[k] / sums[k]
+        cent[k, 1] = sv[k] / sums[k]
+    return cent, sums, area, peak
+
+
+@njit(cache=True)
+def glare(uv: Vec, intensity: Vec, area: NDArray[np.int64], source_area: int, gap: float,
+          ratio: float) -> NDArray[np.bool_]:
+    """Blob i is glare of blob j when ``area_j >= source_area``, ``I_i <= ratio I_j`` and
+    ``|c_i - c_j| <= r_i + 2 r_j + gap`` (r = sqrt(area / pi)); the cost follows the sources."""
+    n = len(uv)
+    out = np.zeros(n, dtype=np.bool_)
+    radius = np.sqrt(area / np.pi)
+    sources = np.nonzero(area >= source_area)[0]
+    for i in range(n):
+        for j in sources:
+            if i != j and intensity[i] <= ratio * intensity[j]:
+                du, dv = uv[i, 0] - uv[j, 0], uv[i, 1] - uv[j, 1]
+                reach = radius[i] + 2.0 * radius[j] + gap
+                if du * du + dv * dv <= reach * reach:
+                    out[i] = True
+                    break
+    return out
+
+
+@njit(cache=True)
+def noise_sigma(img: NDArray[np.uint8], start: int, step: int) -> float:
+    """Read-noise sigma (DN) of a frame: 1.4826 / sqrt 2 times the median absolute difference
+    of horizontally adjacent pixels on a grid of ``step`` px (a 256-bin histogram)."""
+    h, w = img.shape
+    hist = np.zeros(256, dtype=np.int64)
+    n = 0
+    for v in range(start, h, step):
+        for u in range(start, w - 1, step):
+            hist[abs(np.int64(img[v, u]) - np.int64(img[v, u + 1]))] += 1
+            n += 1
+    if n == 0:
+        return 0.0
+    half, seen = n // 2, 0
+    for d in range(256):
+        seen += hist[d]
+        if seen > half:
+            return 1.4826 / np.sqrt(2.0) * d
+    return 0.0
+
+
+@njit(cache=True)
+def positions(b: Vec, starts: NDArray[np.int64], mean: Vec, std: Vec, spot_count: int,
+              default_range: float, default_range_std: float, bearing_std: float,
+              spot_merge: float) -> tuple[Vec, Vec]:
+    """``uvdar.pose.estimate_positions``: per target (rows ``starts[k]:starts[k+1]`` of the unit
+    bearings ``b``), the centre bearing, the spots (single linkage within ``spot_merge`` rad),
+    the angular spread, the range from the spread model and the covariance
+    ``s_r^2 c c' + (r s_b)^2 (I - c c')``."""
+    k_targets = len(starts) - 1
+    pos = np.empty((k_targets, 3))
+    cov = np.empty((k_targets, 3, 3))
+    for k in range(k_targets):
+        lo, hi = starts[k], starts[k + 1]
+        m = hi - lo
+        c = np.zeros(3)
+        for i in range(lo, hi):
+            c += b[i]
+        c /= np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        parent = np.arange(m)
+        spread = 0.0
+        for i in range(m):
+            for j in range(i + 1, m):
+                d = b[lo + i, 0] * b[lo + j, 0] + b[lo + i, 1] * b[lo + j, 1] + b[lo + i, 2] * b[lo + j, 2]
+                ang = np.arccos(min(max(d, -1.0), 1.0))
+                if ang > spread:
+                    spread = ang
+                if ang < spot_merge:
+                    _union(parent, i, j)
+        spots = 0
+        for i in range(m):
+            if _find(parent, i) == i:
+                spots += 1
+        kk = min(spots, spot_count)
+        if kk >= 2 and np.isfinite(mean[kk]) and spread > 0:
+            r = mean[kk] / spread
+            s_r = np.hypot(std[kk] / spread, r * bearing_std / spread)
+        else:
+            r, s_r = default_range, default_range_std
+        across = (r * bearing_std) ** 2
+        for i in range(3):
+            pos[k, i] = c[i] * r
+            for j in range(3):
+                cov[k, i, j] = (s_r * s_r - across) * c[i] * c[j] + (across if i == j else 0.0)
+    return pos, cov
+
+
+@njit(cache=True)
+def best_codes(score: Vec, known: NDArray[np.int64], codes: int, phases: int, max_errors: int,
+               min_known: int, prior: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Code per window from its template scores ``(r, codes * phases)`` (known bits - 2 errors):
+    the code of fewest errors at its best phase when it has at most ``max_errors``, fewer than
+    every other code, and the window ``min_known`` known bits; the ``prior`` code (-1: none)
+    instead while it has as few errors as the best and at most ``max_errors``. Returns the code
+    (-1: none) and its errors (the best's when none)."""
+    r = score.shape[0]
+    found = np.full(r, -1, dtype=np.int64)
+    errors = np.zeros(r, dtype=np.int64)
+    ham = np.empty(codes, dtype=np.int64)
+    for i in range(r):
+        for c in range(codes):
+            top = score[i, c * phases]
+            for p in range(1, phases):
+                if score[i, c * phases + p] > top:
+                    top = score[i, c * phases + p]
+            ham[c] = np.int64(np.rint((known[i] - top) * 0.5))
+        best, runner = 0, np.int64(1 << 30)
+        for c in range(1, codes):
+            if ham[c] < ham[best]:
+                runner = ham[best]
+                best = c
+            elif ham[c] < runner:
+                runner = ham[c]
+        errors[i] = ham[best]
+        if known[i] < min_known:
+            continue
+        if ham[best] <= max_errors and ham[best] < runner:
+            found[i] = best
+        before = prior[i]
+        if before >= 0 and ham[before] <= ham[best] and ham[before] <= max_errors:
+            found[i] = before
+        if found[i] >= 0:
+            errors[i] = ham[found[i]]
+    return found, errors
+
+
+@njit(cache=True)
+def gated_pairs(pred: Vec, uv: Vec, gate: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec, bool]:
+    """Track-marker pairs within ``gate`` px: rows, columns and distances, and whether they are
+    unambiguous (no track nor marker in two pairs: then matching them all is the assignment)."""
+    n, m = len(pred), len(uv)
+    rows, cols, dist = [], [], []
+    row_hits = np.zeros(n, dtype=np.int64)
+    col_hits = np.zeros(m, dtype=np.int64)
+    for i in range(n):
+        for j in range(m):
+            du, dv = pred[i, 0] - uv[j, 0], pred[i, 1] - uv[j, 1]
+            d2 = du * du + dv * dv
+            if d2 <= gate * gate:
+                rows.append(i)
+                cols.append(j)
+                dist.append(np.sqrt(d2))
+                row_hits[i] += 1
+                col_hits[j] += 1
+    simple = (row_hits.max() if n else 0) <= 1 and (col_hits.max() if m else 0) <= 1
+    return (np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64), np.array(dist, dtype=np.float64),
+            simple)
+
+
+@njit(cache=True)
+def pair_matrix(rows: NDArray[np.int64], cols: NDArray[np.int64], dist: Vec, n: int, m: int,
+                absent: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec]:
+    """The tracks and markers of the pairs, and their cost matrix (``absent`` where no pair)."""
+    row_at = np.full(n, -1, dtype=np.int64)
+    col_at = np.full(m, -1, dtype=np.int64)
+    rows_in, cols_in = [], []
+    for r in rows:
+        if row_at[r] < 0:
+            row_at[r] = len(rows_in)
+            rows_in.append(r)
+    for c in cols:
+        if col_at[c] < 0:
+            col_at[c] = len(cols_in)
+            cols_in.append(c)
+    cost = np.full((len(rows_in), len(cols_in)), absent)
+    for k in range(len(rows)):
+        cost[row_at[rows[k]], col_at[cols[k]]] = dist[k]
+    return np.array(rows_in, dtype=np.int64), np.array(cols_in, dtype=np.int64), cost
+
+
+@njit(cache=True)
+def group_starts(keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Where each run of equal values of sorted ``keys`` starts, and ``len(keys)`` at the end."""
+    out = [0]
+    for i in range(1, len(keys)):
+        if keys[i] != keys[i - 1]:
+            out.append(i)
+    if len(keys):
+        out.append(len(keys))
+    return np.array(out, dtype=np.int64)
+
+
+@njit(cache=True)
+def group_mode(values: NDArray[np.int64], starts: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The most frequent value (the least among ties) of each group ``starts[k]:starts[k+1]``."""
+    k_groups = len(starts) - 1
+    out = np.empty(k_groups, dtype=np.int64)
+    for k in range(k_groups):
+        best, best_n = -1, 0
+        for i in range(starts[k], starts[k + 1]):
+            n = 0
+            for j in range(starts[k], starts[k + 1]):
+                if values[j] == values[i]:
+                    n += 1
+            if n > best_n or (n == best_n and values[i] < best):
+                best, best_n = values[i], n
+        out[k] = best
+    return out
+
+
+@njit(cache=True)
+def ring_test(img: NDArray[np.uint8], us: NDArray[np.int64], vs: NDArray[np.int64], ring: NDArray[np.int64],
+              threshold: NDArray[np.int16], level: NDArray[np.uint8], tile: int,
+              floor: int) -> NDArray[np.bool_]:
+    """The FAST-like test of each pixel ``(u, v)`` (at least the ring's radius inside the frame):
+    every pixel of the ring ``(k,2)`` (du, dv) is darker than it by half its cell's rise above
+    the background, and by at least ``floor / 2``."""
+    out = np.zeros(len(us), dtype=np.bool_)
+    for i in range(len(us)):
+        u, v = us[i], vs[i]
+        margin = max((np.int64(threshold[v // tile, u // tile]) - np.int64(level[v // tile, u // tile])) // 2,
+                     floor // 2)
+        top = np.int64(img[v, u]) - margin
+        ok = True
+        for k in range(len(ring)):
+            if np.int64(img[v + ring[k, 1], u + ring[k, 0]]) > top:
+                ok = False
+                break
+        out[i] = ok
+    return out
