@@ -79,30 +79,31 @@ def render(renderer_cls, duration: float, background: int | None = None) -> tupl
     return scene, [f for k in range(0, len(times), 120) for f in renderer.render_batch(times[k:k + 120])]
 
 
-def naive_fps(images: list) -> float:
-    """Frames/s of threshold (50 DN) + ``connectedComponentsWithStats`` over ``images``."""
-    start = time.perf_counter()
-    for img in images:
-        cv2.connectedComponentsWithStats(cv2.threshold(img, 50, 255, cv2.THRESH_BINARY)[1], connectivity=8)
-    return len(images) / (time.perf_counter() - start)
+def _naive(img) -> None:
+    cv2.connectedComponentsWithStats(cv2.threshold(img, 50, 255, cv2.THRESH_BINARY)[1], connectivity=8)
 
 
 def timed_decode(decoder: UvdarDecoder, images: list, stamps) -> tuple[list, float, float]:
-    """The decoder's estimates of every frame, its frames/s, and the naive pipeline's frames/s
-    on the same frames, timed in turn (best of three of each over the first 600 frames, the
-    warm-up excluded)."""
-    estimates = [decoder.process(img, k, float(t)) for k, (img, t) in enumerate(zip(images, stamps))]
-    sample = images[:600]
-    ours, naive = 0.0, 0.0
-    for _ in range(3):
-        fresh = UvdarDecoder(decoder.camera, decoder.layout, decoder.codes, decoder.fps, decoder.params)
-        fresh.process(sample[0], 0, 0.0)
+    """The decoder's estimates of every frame, its frames/s and the naive pipeline's frames/s on
+    the same frames. The two are timed in turn over chunks of 50 frames (the naive pipeline
+    twice per chunk, its faster pass kept), so that both see the VM at the same speed; the
+    first chunk warms up and is not timed."""
+    estimates, ours, naive, chunk = [], 0.0, 0.0, 50
+    for lo in range(0, len(images), chunk):
+        part = range(lo, min(lo + chunk, len(images)))
         start = time.perf_counter()
-        for k, (img, t) in enumerate(zip(sample[1:], stamps[1:]), start=1):
-            fresh.process(img, k, float(t))
-        ours = max(ours, (len(sample) - 1) / (time.perf_counter() - start))
-        naive = max(naive, naive_fps(sample))
-    return estimates, ours, naive
+        estimates += [decoder.process(images[k], k, float(stamps[k])) for k in part]
+        spent = time.perf_counter() - start
+        best = np.inf
+        for _ in range(2):
+            start = time.perf_counter()
+            for k in part:
+                _naive(images[k])
+            best = min(best, time.perf_counter() - start)
+        if lo > 0:
+            ours, naive = ours + spent, naive + best
+    timed = max(len(images) - chunk, 1)
+    return estimates, timed / max(ours, 1e-9), timed / max(naive, 1e-9)
 
 
 def evaluate(renderer_cls, detector: str, duration: float) -> dict:
@@ -249,7 +250,9 @@ def worst_cases(repeats: int) -> list[dict]:
         "all pixels 255": np.full((480, 752), 255, np.uint8),
         "all pixels 128": np.full((480, 752), 128, np.uint8),
         "salt 1 %": perturb.salt(base, 0.01, rng),
-        "salt 5 %": perturb.salt(base, 0.05, rng),
+        "salt 2.9 % (just under clutter)": perturb.salt(base, 0.029, rng),
+        "salt 5 % (cluttered)": perturb.salt(base, 0.05, rng),
+        "salt 35 % (cluttered)": perturb.salt(base, 0.35, rng),
         "sun disc r 80 px": perturb.sun(base, (376, 240), 80),
         "400 spots": spots,
         "noise sigma 30 DN": perturb.read_noise(np.full((480, 752), 100, np.uint8), 30.0, rng),
@@ -264,8 +267,7 @@ def worst_cases(repeats: int) -> list[dict]:
             blobs, _ = find_blobs(img)
             ours = min(ours, time.perf_counter() - start)
             start = time.perf_counter()
-            cv2.connectedComponentsWithStats(cv2.threshold(img, 50, 255, cv2.THRESH_BINARY)[1],
-                                             connectivity=8)
+            _naive(img)
             naive = min(naive, time.perf_counter() - start)
         out.append({"frame": name, "detect_ms": 1e3 * ours, "naive_ms": 1e3 * naive, "markers": len(blobs)})
         print(f"{name:24s} detect {1e3 * ours:.3f} ms, naive {1e3 * naive:.3f} ms, {len(blobs)} markers",

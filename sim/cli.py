@@ -132,8 +132,9 @@ def _decode(args: argparse.Namespace) -> int:
     print(f"decoded {summary.frames} frames of {args.input}: {summary.rows} target rows -> {args.out}")
     print(f"frame interval {summary.interval * 1e3:.3f} ms (from {timing}); {summary.dropped} frames lost "
           f"in {len(summary.gaps)} gaps, {summary.repeated} repeated")
-    if summary.saturated:
-        print(f"{summary.saturated} frames saturated (no headroom above the background)")
+    if summary.saturated or summary.cluttered:
+        print(f"{summary.saturated} frames saturated (no headroom above the background), "
+              f"{summary.cluttered} cluttered (too many bright pixels): no markers read in them")
     return 0
 
 

@@ -152,8 +152,10 @@ class UvdarDecoder:
     Each frame is placed on the camera's frame grid by its time ``t`` (``uvdar.timing``):
     a frame missing from the input is a gap, its bits unknown to the code matching, not a
     shift of the code; a frame at the time of the previous one is a repeat and changes
-    nothing. A frame whose background leaves no headroom for markers (saturated) is logged
-    once per decoder (``logging``, logger ``uvdar.decode``) and counted (``saturated_frames``).
+    nothing. A frame whose background leaves no headroom for markers (saturated), or with more
+    bright pixels than markers make (``DetectParams.max_bright``: noise, glitter), is logged once
+    per decoder (``logging``, logger ``uvdar.decode``) and counted (``saturated_frames``,
+    ``cluttered_frames``).
 
     Markers of a shared code (``DecoderParams.shared_targets``: several vehicles may blink
     f_AM at once) are told apart by their tracks: a marker that showed a vehicle's own
@@ -183,6 +185,7 @@ class UvdarDecoder:
         self.model = SpreadModel.from_layout(layout)
         self.clock = FrameClock(1.0 / fps)
         self.saturated_frames = 0
+        self.cluttered_frames = 0  # frames with too many bright pixels to read markers in
         self.background: Background | None = None  # of the last frame detected
         self.blobs = Blobs.empty()  # markers of the last frame detected
         self._detect = self.params.detect_params()
@@ -214,6 +217,12 @@ class UvdarDecoder:
                             "markers there cannot be seen; lower the exposure or gain (further saturated "
                             "frames are counted, not reported)", 100 * (1 - self.background.headroom),
                             image.shape[1], image.shape[0])
+        elif self.background.cluttered:
+            self.cluttered_frames += 1
+            if self.cluttered_frames == 1:
+                log.warning("%.1f %% of a frame's pixels rise above its background (noise, glitter, a "
+                            "reflection): no markers read in such frames (further ones are counted, not "
+                            "reported)", 100 * self.background.bright)
         return blobs
 
     def _instances(self, members: NDArray[np.int64], pred: Vec) -> list[int]:

@@ -76,6 +76,8 @@ class DetectParams:
     glare_ratio: float = 0.15  # ... and whose summed intensity is at most this fraction of its own
     ring_radius: int = 3  # px, the FAST-like test's ring
     sparse_limit: int = 4096  # bright pixels labelled sparsely; more: one full-frame OpenCV labelling
+    max_bright: float = 0.03  # a frame with more of its pixels above the threshold (noise, glitter,
+    # a sky reflection; 30 blobs of max_area in a 752x480 frame) is cluttered: no markers are read
     saturated_fraction: float = 0.5  # a frame with no headroom over this fraction of its area is saturated
 
     def __post_init__(self) -> None:
@@ -83,8 +85,10 @@ class DetectParams:
             raise ValueError("DetectParams.threshold must be in [0, 255) and contrast in (0, 255) DN")
         if min(self.tile - 1, self.ring_radius, self.max_area, self.max_markers, self.glare_area) < 1:
             raise ValueError("DetectParams.tile, ring_radius, max_area and max_markers must be positive")
-        if self.noise_k < 0 or self.glare_gap < 0 or not 0 <= self.glare_ratio <= 1:
-            raise ValueError("DetectParams.noise_k and glare_gap must be >= 0, glare_ratio in [0, 1]")
+        if (self.noise_k < 0 or self.glare_gap < 0 or not 0 <= self.glare_ratio <= 1
+                or not 0 < self.max_bright <= 1):
+            raise ValueError("DetectParams.noise_k and glare_gap must be >= 0, glare_ratio in [0, 1], "
+                             "max_bright in (0, 1]")
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +100,8 @@ class Background:
     noise: float  # DN, read-noise sigma of the frame
     tile: int  # px
     samples: NDArray[np.uint8] | None = None  # same shape, DN: the pixel at each cell's centre
+    bright: float = 0.0  # fraction of the frame's pixels above the threshold (set by the detectors)
+    cluttered: bool = False  # more than DetectParams.max_bright of them: no markers were read
 
     @property
     def headroom(self) -> float:
@@ -172,7 +178,9 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
             binary = cv2.bitwise_and(binary, binary, mask=allowed)
         count = cv2.countNonZero(binary)
         varies = False
-    if count == 0:
+    cluttered = count > params.max_bright * img.size
+    bg = replace(bg, bright=count / img.size, cluttered=cluttered)
+    if count == 0 or cluttered:
         return none, none, 0, none, bg
     nz = cv2.findNonZero(binary).reshape(-1, 2)
     us, vs = nz[:, 0].astype(np.int64), nz[:, 1].astype(np.int64)

@@ -235,6 +235,7 @@ class DecodeSummary:
     gaps: list[tuple[int, int]]  # (frame index as read, camera frames missing before it)
     repeated: int  # frames at the time of the frame before them (duplicates), read as nothing new
     saturated: int  # frames without headroom above their background
+    cluttered: int  # frames with too many bright pixels to read markers in
 
     @property
     def dropped(self) -> int:
@@ -301,4 +302,5 @@ def decode_file(source: FrameSource, decoder: UvdarDecoder, out_csv: Path, camer
         if writer is not None:
             writer.release()
         tmp.unlink(missing_ok=True)
-    return DecodeSummary(n_frames, n_rows, clock.interval, gaps, clock.repeated, decoder.saturated_frames)
+    return DecodeSummary(n_frames, n_rows, clock.interval, gaps, clock.repeated, decoder.saturated_frames,
+                         decoder.cluttered_frames)

@@ -121,6 +121,18 @@ def test_a_saturated_frame_warns_once_per_decoder(hover, caplog):
     assert len(warnings) == 1
 
 
+def test_a_cluttered_frame_warns_once_per_decoder(caplog):
+    cam = load_scenario("hover-3").scene.rig["left"].model
+    decoder = UvdarDecoder(cam, load_layout(), load_codes(), 60.0)
+    rng = np.random.default_rng(2)
+    with caplog.at_level(logging.WARNING, logger="uvdar"):
+        for k in range(5):
+            noise = perturb.salt(np.zeros((480, 752), np.uint8), 0.1, rng)
+            assert len(decoder.process(noise, k, k / 60)) == 0
+    assert decoder.cluttered_frames == 5 and decoder.saturated_frames == 0
+    assert len([r for r in caplog.records if "no markers read" in r.getMessage()]) == 1
+
+
 def test_glare_beside_bright_leds_is_not_a_marker(hover):
     """Fragments and streaks 1.5-3 px outside near, saturated LEDs (lens flare, filter
     reflections) at 160 DN: each fragment is glare, not a marker; the LEDs keep their centroids."""
@@ -168,14 +180,14 @@ def test_dense_frames_label_as_sparse_ones():
     np.testing.assert_array_equal(dense.area, sparse.area)
 
 
-@pytest.mark.parametrize("content", ["all-255", "salt-5%", "sun-disc", "400-spots"])
+@pytest.mark.parametrize("content", ["all-255", "salt-2%", "salt-5%", "salt-35%", "sun-disc", "400-spots"])
 def test_any_frame_gives_at_most_max_markers(content):
     rng = np.random.default_rng(1)
     img = np.full((480, 752), 30, np.uint8)
     if content == "all-255":
         img[:] = 255
-    elif content == "salt-5%":
-        img = perturb.salt(img, 0.05, rng)
+    elif content.startswith("salt"):
+        img = perturb.salt(img, float(content[5:-1]) / 100, rng)
     elif content == "sun-disc":
         img = perturb.sun(img, (376, 240), 80)
     else:
@@ -190,6 +202,10 @@ def test_any_frame_gives_at_most_max_markers(content):
         assert len(blobs) == 0  # the disc is the background; its rim is no marker
     if content == "400-spots":
         assert len(blobs) == DetectParams().max_markers  # the brightest of them
+    # More bright pixels than markers make (3 % of the frame): clutter, nothing read.
+    assert bg.cluttered == (content in ("salt-5%", "salt-35%"))
+    if bg.cluttered:
+        assert len(blobs) == 0 and bg.bright > 0.03
     camera = load_scenario("hover-3").scene.rig["left"].model
     decoder = UvdarDecoder(camera, load_layout(), load_codes(), 60.0, DecoderParams())
     for k in range(12):
