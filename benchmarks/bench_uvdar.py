@@ -85,23 +85,23 @@ def _naive(img) -> None:
 
 def timed_decode(decoder: UvdarDecoder, images: list, stamps) -> tuple[list, float, float]:
     """The decoder's estimates of every frame, its frames/s and the naive pipeline's frames/s on
-    the same frames. The two are timed in turn over chunks of 50 frames (the naive pipeline
-    twice per chunk, its faster pass kept), so that both see the VM at the same speed; the
-    first chunk warms up and is not timed."""
+    the same frames. The two are timed in turn over chunks of 50 frames, in alternating order
+    (whichever runs second finds the frames in the cache), so that both see the VM at the same
+    speed; the first chunk warms up and is not timed."""
     estimates, ours, naive, chunk = [], 0.0, 0.0, 50
-    for lo in range(0, len(images), chunk):
+    for n, lo in enumerate(range(0, len(images), chunk)):
         part = range(lo, min(lo + chunk, len(images)))
-        start = time.perf_counter()
-        estimates += [decoder.process(images[k], k, float(stamps[k])) for k in part]
-        spent = time.perf_counter() - start
-        best = np.inf
-        for _ in range(2):
+        spent = {}
+        for which in (("naive", "ours") if n % 2 else ("ours", "naive")):
             start = time.perf_counter()
-            for k in part:
-                _naive(images[k])
-            best = min(best, time.perf_counter() - start)
-        if lo > 0:
-            ours, naive = ours + spent, naive + best
+            if which == "ours":
+                estimates += [decoder.process(images[k], k, float(stamps[k])) for k in part]
+            else:
+                for k in part:
+                    _naive(images[k])
+            spent[which] = time.perf_counter() - start
+        if n > 0:
+            ours, naive = ours + spent["ours"], naive + spent["naive"]
     timed = max(len(images) - chunk, 1)
     return estimates, timed / max(ours, 1e-9), timed / max(naive, 1e-9)
 

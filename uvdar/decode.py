@@ -172,6 +172,7 @@ class UvdarDecoder:
                  photometry: Photometry | None = None) -> None:
         if not fps > 0:
             raise ValueError(f"frame rate must be positive, got {fps}")
+        kernels.warm_up()
         self.camera = camera
         self.photometry = photometry
         self.layout = layout
@@ -208,7 +209,8 @@ class UvdarDecoder:
         if image.dtype != np.uint8:
             raise ValueError(f"frame of dtype {image.dtype}: the decoder reads 8-bit mono frames")
         find = find_fast_ring if p.detector == "fast" else find_blobs
-        blobs, self.background = find(image, self._detect, self.mask)
+        hint = None if self.background is None else int(self.background.threshold.min())
+        blobs, self.background = find(image, self._detect, self.mask, hint=hint)
         self.blobs = blobs
         if self.background.headroom < 1.0 - self._detect.saturated_fraction:
             self.saturated_frames += 1

@@ -145,16 +145,19 @@ def _upsample(cells: NDArray[np.uint8], tile: int, h: int, w: int) -> NDArray[np
 
 
 def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[np.bool_] | None,
-                   background: Background | None, label: bool = True
+                   background: Background | None, label: bool = True, hint: int | None = None
                    ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background]:
     """Pixels above their cell's threshold: columns, rows (raster order), their components
     (count, label per pixel: 0-based, numbered in raster order of each component's first pixel;
-    with ``label`` False, 0 and no labels) and the frame's background."""
+    with ``label`` False, 0 and no labels) and the frame's background. ``hint``: the lowest
+    threshold of the frame before (a decoder's), where this frame's likely lies."""
     h, w = img.shape
     none = np.zeros(0, np.int64)
-    # The floor's threshold first: it streams the frame into the cache, which the background's
-    # sparse samples would otherwise fetch line by line; on a dark frame it is the final one.
-    binary = cv2.threshold(img, params.threshold, 255, cv2.THRESH_BINARY)[1]
+    # A threshold first: it streams the frame into the cache, which the background's sparse
+    # samples would otherwise fetch line by line; at the floor on a dark frame, or at the frame
+    # before's level on a steady one, it is the final one.
+    first = params.threshold if hint is None else max(params.threshold, min(int(hint), 254))
+    binary = cv2.threshold(img, first, 255, cv2.THRESH_BINARY)[1]
     bg = background if background is not None else estimate_background(img, params)
     lowest = int(bg.threshold.min())
     if lowest >= 255:
@@ -166,7 +169,7 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
             and np.count_nonzero(bg.samples > lowest) * bg.tile**2 > params.sparse_limit)
     count = params.sparse_limit + 1
     if not many:
-        if lowest > params.threshold:
+        if lowest != first:
             binary = cv2.threshold(img, lowest, 255, cv2.THRESH_BINARY)[1]
         if allowed is not None:
             binary = cv2.bitwise_and(binary, binary, mask=allowed)
@@ -224,13 +227,14 @@ def _select(cent: Vec, sums: Vec, area: NDArray[np.int64], keep: NDArray[np.bool
 
 def find_blobs(image: NDArray[np.uint8], params: DetectParams = DetectParams(),
                mask: NDArray[np.bool_] | None = None, min_peak: int | None = None,
-               background: Background | None = None) -> tuple[Blobs, Background]:
+               background: Background | None = None, hint: int | None = None) -> tuple[Blobs, Background]:
     """Connected components (8-connected) of the pixels above the local threshold, with
     intensity-weighted sub-pixel centroids; 1-px points and large saturated blobs alike.
     Components larger than ``max_area`` px are rejected, glare fragments dropped. Returns the
-    markers and the frame's background (for its headroom)."""
+    markers and the frame's background (for its headroom). ``hint`` (DN): the lowest threshold
+    of the frame before, which saves a pass over a steady background (the result is the same)."""
     img = np.asarray(image)
-    us, vs, n, lab, bg = _bright_pixels(img, params, mask, background)
+    us, vs, n, lab, bg = _bright_pixels(img, params, mask, background, hint=hint)
     if n == 0:
         return Blobs.empty(), bg
     cent, sums, area, peak = kernels.measure(img, bg.level, bg.tile, us, vs, lab, n)
@@ -249,16 +253,16 @@ def _ring(radius: int) -> NDArray[np.int64]:
 
 
 def find_fast_ring(image: NDArray[np.uint8], params: DetectParams = DetectParams(),
-                   mask: NDArray[np.bool_] | None = None,
-                   background: Background | None = None) -> tuple[Blobs, Background]:
+                   mask: NDArray[np.bool_] | None = None, background: Background | None = None,
+                   hint: int | None = None) -> tuple[Blobs, Background]:
     """The real UVDAR's marker test on the local threshold: a pixel above its cell's threshold
     whose ring of ``ring_radius`` px is darker than it everywhere by half the rise over the
     background (at least ``threshold / 2``); touching hits merge into one marker at their
     intensity-weighted centroid. Blobs wider than the ring fail the test (as on the real
-    system). Returns the markers and the frame's background."""
+    system). Returns the markers and the frame's background; ``hint`` as for ``find_blobs``."""
     img = np.asarray(image)
     h, w = img.shape
-    us, vs, n, _, bg = _bright_pixels(img, params, mask, background, label=False)
+    us, vs, n, _, bg = _bright_pixels(img, params, mask, background, label=False, hint=hint)
     radius = params.ring_radius
     keep = (us >= radius) & (us < w - radius) & (vs >= radius) & (vs < h - radius)
     us, vs = us[keep], vs[keep]

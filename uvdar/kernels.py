@@ -226,16 +226,20 @@ def best_codes(score: Vec, known: NDArray[np.int64], codes: int, phases: int, ma
 
 
 @njit(cache=True)
-def gated_pairs(pred: Vec, uv: Vec, gate: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec, bool]:
-    """Track-marker pairs within ``gate`` px: rows, columns and distances, and whether they are
-    unambiguous (no track nor marker in two pairs: then matching them all is the assignment)."""
-    n, m = len(pred), len(uv)
+def gated_pairs(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], frame: int, blobs: Vec,
+                gate: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec, bool]:
+    """Track-marker pairs within ``gate`` px of the tracks' predictions at ``frame`` (constant
+    velocity: uv + velocity (frame - last_seen)): rows, columns and distances, and whether they
+    are unambiguous (no track nor marker in two pairs: then matching them all is the assignment)."""
+    n, m = len(uv), len(blobs)
     rows, cols, dist = [], [], []
     row_hits = np.zeros(n, dtype=np.int64)
     col_hits = np.zeros(m, dtype=np.int64)
     for i in range(n):
+        dt = frame - last_seen[i]
+        pu, pv = uv[i, 0] + velocity[i, 0] * dt, uv[i, 1] + velocity[i, 1] * dt
         for j in range(m):
-            du, dv = pred[i, 0] - uv[j, 0], pred[i, 1] - uv[j, 1]
+            du, dv = pu - blobs[j, 0], pv - blobs[j, 1]
             d2 = du * du + dv * dv
             if d2 <= gate * gate:
                 rows.append(i)
@@ -246,6 +250,35 @@ def gated_pairs(pred: Vec, uv: Vec, gate: float) -> tuple[NDArray[np.int64], NDA
     simple = (row_hits.max() if n else 0) <= 1 and (col_hits.max() if m else 0) <= 1
     return (np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64), np.array(dist, dtype=np.float64),
             simple)
+
+
+@njit(cache=True)
+def apply_matches(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], intensity: Vec, jitter2: Vec,
+                  hits: NDArray[np.int64], bits: NDArray[np.int8], rows: NDArray[np.int64],
+                  cols: NDArray[np.int64], blobs: Vec, blob_intensity: Vec, frame: int, col: int,
+                  alpha: float, beta: float, smoothing: float) -> NDArray[np.bool_]:
+    """The alpha-beta update of each matched track ``rows[k]`` by marker ``cols[k]``, in place:
+    r = z - x_pred; x = x_pred + alpha r; v += beta r / dt; jitter2 += smoothing (|r|^2 - jitter2);
+    its bit of ``frame`` (column ``col``) on. Returns which markers were matched."""
+    matched = np.zeros(len(blobs), dtype=np.bool_)
+    for k in range(len(rows)):
+        i, j = rows[k], cols[k]
+        dt = frame - last_seen[i]
+        step = max(dt, 1)
+        r2 = 0.0
+        for a in range(2):
+            pred = uv[i, a] + velocity[i, a] * dt
+            resid = blobs[j, a] - pred
+            r2 += resid * resid
+            uv[i, a] = pred + alpha * resid
+            velocity[i, a] += beta * resid / step
+        jitter2[i] += smoothing * (r2 - jitter2[i])
+        last_seen[i] = frame
+        intensity[i] = blob_intensity[j]
+        bits[i, col] = 1
+        hits[i] += 1
+        matched[j] = True
+    return matched
 
 
 @njit(cache=True)
@@ -319,3 +352,32 @@ def ring_test(img: NDArray[np.uint8], us: NDArray[np.int64], vs: NDArray[np.int6
                 break
         out[i] = ok
     return out
+
+
+_WARM = False
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel once, on tiny inputs of the decoder's
+    dtypes, so that no frame of a decode waits for it (once per process)."""
+    global _WARM
+    if _WARM:
+        return
+    i1 = np.array([0, 1], dtype=np.int64)
+    img = np.zeros((8, 8), np.uint8)
+    uv = np.zeros((2, 2))
+    count, labels = components(i1, i1)
+    measure(img, img, 4, i1, i1, labels, count)
+    glare(uv, np.ones(2), i1 + 20, 16, 2.0, 0.15)
+    noise_sigma(img, 1, 2)
+    positions(np.eye(3)[:2].copy(), i1 * 2, np.ones(4), np.ones(4), 3, 8.0, 6.0, 0.003, 0.004)
+    best_codes(np.zeros((1, 4)), i1[:1], 2, 2, 1, 1, i1[:1] - 1)
+    rows, cols, dist, _ = gated_pairs(uv, uv.copy(), i1.copy(), 1, uv.copy(), 8.0)
+    pair_matrix(rows, cols, dist, 2, 2, 1e6)
+    apply_matches(uv.copy(), uv.copy(), i1.copy(), np.ones(2), np.ones(2), i1.copy(),
+                  np.zeros((2, 4), np.int8), i1, i1, uv, np.ones(2), 2, 1, 0.6, 0.3, 0.3)
+    group_starts(i1)
+    group_mode(i1, i1 * 2)
+    ring_test(np.zeros((9, 9), np.uint8), i1 + 4, i1 + 4, np.array([[1, 0], [0, 1]], dtype=np.int64),
+              np.zeros((3, 3), np.int16), np.zeros((3, 3), np.uint8), 4, 50)
+    _WARM = True

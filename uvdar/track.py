@@ -128,24 +128,18 @@ class MarkerTracker:
         self.bits[:, col] = 0
         matched = np.zeros(len(blobs), dtype=bool)
         if len(self) and len(blobs):
-            pred = self.predict(frame)
-            r, c, dist, simple = kernels.gated_pairs(pred, blobs.uv, p.gate)
+            r, c, dist, simple = kernels.gated_pairs(self.uv, self.velocity, self.last_seen, frame, blobs.uv,
+                                                     p.gate)
             if len(r) and not simple:  # markers contend for tracks: the optimal assignment
                 rows_in, cols_in, sub = kernels.pair_matrix(r, c, dist, len(self), len(blobs), 1e6)
                 r_opt, c_opt = linear_sum_assignment(sub)
                 good = sub[r_opt, c_opt] <= p.gate
                 r, c = rows_in[r_opt[good]], cols_in[c_opt[good]]
             if len(r):
-                dt = np.maximum(frame - self.last_seen[r], 1)
-                resid = blobs.uv[c] - pred[r]
-                self.jitter2[r] += p.smoothing * ((resid**2).sum(axis=1) - self.jitter2[r])
-                self.uv[r] = pred[r] + p.alpha * resid
-                self.velocity[r] += p.beta * resid / dt[:, None]
-                self.last_seen[r] = frame
-                self.intensity[r] = blobs.intensity[c]
-                self.bits[r, col] = 1
-                self.hits[r] += 1
-                matched[c] = True
+                matched = kernels.apply_matches(self.uv, self.velocity, self.last_seen, self.intensity,
+                                                self.jitter2, self.hits, self.bits, r, c, blobs.uv,
+                                                np.asarray(blobs.intensity, dtype=np.float64), frame, col,
+                                                p.alpha, p.beta, p.smoothing)
         alive = frame - self.last_seen <= p.max_missed
         if not alive.all():
             self._keep(alive)

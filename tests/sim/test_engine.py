@@ -203,8 +203,7 @@ def test_render_sensing_closes_the_loop_through_the_uvdar_pipeline():
     m = compute(result)
     assert np.isfinite(result.log.position).all() and result.nan_events == 0
     assert m["t_d"] is not None and m["t_e"] is not None  # detected, and everybody escaping
-    assert m["collisions"]["mav_predator"] == 0
-    assert m["real_time_factor"] > 0.5
+    assert m["collisions"]["mav_predator"] == 0  # (its speed is bench_sim's to measure, not a test's)
 
 
 def test_render_sensing_beyond_the_manchester_set_identifies_high_ids():

@@ -211,3 +211,14 @@ def test_any_frame_gives_at_most_max_markers(content):
     for k in range(12):
         decoder.process(img, k, k / 60)
     assert len(decoder.tracker) <= decoder.params.tracker.max_tracks
+
+
+@pytest.mark.parametrize("hint", [None, 0, 50, 98, 160, 254])
+def test_the_frame_before_s_level_changes_the_cost_not_the_markers(hover, hint):
+    _, frames, _ = hover
+    frame = max(frames, key=lambda f: len(lit(f)))
+    img = perturb.add_light(frame.image, perturb.gradient((480, 752), 90, 40))
+    plain, _ = find_blobs(img)
+    hinted, _ = find_blobs(img, hint=hint)
+    assert len(plain) > 0
+    np.testing.assert_array_equal(hinted.uv, plain.uv)
