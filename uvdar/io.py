@@ -57,18 +57,21 @@ class FrameSource:
             finally:
                 cap.release()
         elif self.kind == "images":
+            depth = DepthScaler()
             for f in _images(self.path):
-                img = cv2.imread(str(f), cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
+                img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
                 if img is None:
                     raise ValueError(f"{f}: not a readable image")
-                yield None, _convert(img, "bgr", color)
+                yield None, _convert(depth(img), "bgr", color)
         else:
             assert self.topic is not None
             yield from _bag_frames(self.path, self.topic, color)
 
 
 def _convert(img: NDArray[np.uint8], order: str, color: bool) -> NDArray[np.uint8]:
-    """A decoded frame (mono, or 3 channels in ``order`` bgr/rgb) as mono or RGB."""
+    """A decoded frame (mono, or 3 or 4 channels in ``order`` bgr/rgb, alpha dropped) as mono or RGB."""
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = np.ascontiguousarray(img[:, :, :3])
     if img.ndim == 2:
         return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB) if color else img
     if color:
@@ -140,12 +143,13 @@ def _bag_frames(path: Path, topic: str, color: bool = False, decode: bool = True
             raise ValueError(f"{path}: no topic '{topic}' (topics: "
                              f"{', '.join(sorted({c.topic for c in reader.connections}))})")
         empty = True
+        depth = DepthScaler()
         for conn, stamp, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             empty = False
             header = getattr(msg, "header", None)
             ns = int(header.stamp.sec) * 10**9 + int(header.stamp.nanosec) if header is not None else 0
-            yield (ns if ns > 0 else stamp) * 1e-9, (_image_message(msg, color) if decode else None)
+            yield (ns if ns > 0 else stamp) * 1e-9, (_image_message(msg, color, depth) if decode else None)
         if empty:
             raise ValueError(f"{path}: topic '{topic}' holds no messages")
     finally:
@@ -163,16 +167,39 @@ BAYER8 = {"bayer_rggb8": cv2.COLOR_BayerBG2BGR, "bayer_bggr8": cv2.COLOR_BayerRG
 ENCODINGS = (*MONO8, *MONO16, *COLOR8, *BAYER8)
 
 
-def _image_message(msg, color: bool = False) -> NDArray[np.uint8]:
+class DepthScaler:
+    """16-bit frames to 8 bits by the recording's bit depth: the least of the sensors' depths
+    (8, 10, 12, 14, 16 bits) that holds the highest value seen so far, shifted down to 8 (a
+    12-bit camera's 4095 becomes 255; a full-range 16-bit frame is divided by 256, as cv_bridge
+    does). The depth only grows, so a recording keeps one scale once a bright LED has shown.
+    8-bit frames pass unchanged."""
+
+    DEPTHS = (8, 10, 12, 14, 16)
+
+    def __init__(self) -> None:
+        self.bits = 8
+
+    def __call__(self, img: NDArray) -> NDArray[np.uint8]:
+        if img.dtype == np.uint8:
+            return img
+        if img.dtype != np.uint16:
+            raise ValueError(f"frames of dtype {img.dtype} are not read (8 or 16-bit unsigned)")
+        need = int(img.max()).bit_length()
+        self.bits = max(self.bits, next(d for d in self.DEPTHS if d >= need))
+        return (img >> (self.bits - 8)).astype(np.uint8)
+
+
+def _image_message(msg, color: bool = False, depth: DepthScaler | None = None) -> NDArray[np.uint8]:
     """The 8-bit frame of a ``sensor_msgs/Image`` or ``CompressedImage``: mono as it is, 16-bit
-    mono scaled by 1/256 (as cv_bridge converts it), colour and Bayer to grey (or to RGB with
+    mono by the recording's bit depth (``DepthScaler``), colour and Bayer to grey (or to RGB with
     ``color``); any other encoding is refused, naming those it could read."""
+    depth = depth or DepthScaler()
     data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
     if not hasattr(msg, "encoding"):  # CompressedImage: JPEG or PNG, 8 or 16 bit
-        img = cv2.imdecode(data, cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError(f"corrupt or unsupported compressed image ('{getattr(msg, 'format', '?')}')")
-        return _convert(img, "bgr", color)
+        return _convert(depth(img), "bgr", color)
     h, w, step, enc = int(msg.height), int(msg.width), int(msg.step), str(msg.encoding)
     if enc not in ENCODINGS:
         raise ValueError(f"unsupported image encoding '{enc}' (reads {', '.join(ENCODINGS)})")
@@ -183,8 +210,8 @@ def _image_message(msg, color: bool = False) -> NDArray[np.uint8]:
         return _convert(np.ascontiguousarray(rows[:, :w]), "bgr", color)
     if enc in MONO16:
         big = bool(getattr(msg, "is_bigendian", 0))
-        wide = np.ascontiguousarray(rows[:, : 2 * w]).view(">u2" if big else "<u2")
-        return _convert((wide >> 8).astype(np.uint8), "bgr", color)
+        wide = np.ascontiguousarray(rows[:, : 2 * w]).view(">u2" if big else "<u2").astype(np.uint16)
+        return _convert(depth(wide), "bgr", color)
     if enc in BAYER8:
         return _convert(cv2.cvtColor(np.ascontiguousarray(rows[:, :w]), BAYER8[enc]), "bgr", color)
     order, channels = COLOR8[enc]

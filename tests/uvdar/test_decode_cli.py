@@ -87,6 +87,20 @@ def test_ros2_bag_with_gaps(rendered, tmp_path):
     assert max(int(r[0]) for r in rows[1:]) <= 117
 
 
+def test_a_folder_of_12_bit_tiffs_decodes_as_8_bit_pngs(rendered, tmp_path):
+    """16-bit images holding a 12-bit camera's values (0-4095) are read at the recording's
+    depth, not divided by 256 into darkness."""
+    tiffs = tmp_path / "tiff"
+    tiffs.mkdir()
+    for f in sorted((rendered / "png" / "left").glob("*.png")):
+        img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE).astype(np.uint16) << 4
+        cv2.imwrite(str(tiffs / (f.stem + ".tiff")), img)
+    assert decode([str(tiffs), "--fps", "60", "--out", str(tmp_path / "t.csv")]) == 0
+    assert decode([str(rendered / "png" / "left"), "--fps", "60", "--out", str(tmp_path / "p.csv")]) == 0
+    tiff_rows, png_rows = read(tmp_path / "t.csv"), read(tmp_path / "p.csv")
+    assert len(png_rows) > 100 and tiff_rows == png_rows
+
+
 def corrupt_video(d):
     (d / "bad.mkv").write_bytes(b"not a video")
     return d / "bad.mkv"

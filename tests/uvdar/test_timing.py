@@ -137,16 +137,16 @@ def write_bag(path, version, frames, index, stamps, encoding="mono8", compressed
                 msg = msg_t(header=header, format="png", data=data)
             else:
                 data, step = _encode(img, encoding)
-                msg = msg_t(header=header, height=img.shape[0], width=img.shape[1], encoding=encoding,
-                            is_bigendian=0, step=step, data=data)
+                msg = msg_t(header=header, height=img.shape[0], width=img.shape[1],
+                            encoding=encoding.split("-")[0], is_bigendian=0, step=step, data=data)
             w.write(conn, ns + 2_000_000, serialize(msg, msg_t.__msgtype__))  # recorded 2 ms later
 
 
 def _encode(img, encoding):
     if encoding == "mono8":
         return img.ravel(), img.shape[1]
-    if encoding == "mono16":
-        wide = (img.astype(np.uint16) << 8) | 0x80
+    if encoding.startswith("mono16"):  # full 16-bit range, or a 12-bit camera's data
+        wide = (img.astype(np.uint16) << 8) | 0x80 if encoding == "mono16" else img.astype(np.uint16) << 4
         return np.frombuffer(wide.astype("<u2").tobytes(), np.uint8), 2 * img.shape[1]
     if encoding in ("rgb8", "bgr8"):
         col = np.repeat(img[:, :, None], 3, axis=2)
@@ -197,10 +197,11 @@ def test_bags_with_lost_frames_decode_without_fps(hover_style, tmp_path, capsys,
     assert wrong <= 0.01 * n
 
 
-@pytest.mark.parametrize("encoding", ["mono16", "rgb8", "bgr8", "bayer_rggb8", "compressed-png"])
+@pytest.mark.parametrize("encoding", ["mono16", "mono16-12bit", "rgb8", "bgr8", "bayer_rggb8",
+                                      "compressed-png"])
 def test_bag_encodings_are_converted(hover_style, tmp_path, encoding):
-    """16-bit mono (scaled by 1/256, as cv_bridge does), colour, Bayer and PNG-compressed
-    frames decode to the rows the same frames give as mono8."""
+    """16-bit mono (full range, or a 12-bit camera's: scaled by the recording's bit depth),
+    colour, Bayer and PNG-compressed frames decode to the rows the same frames give as mono8."""
     sc, frames = hover_style
     index = np.arange(120)
     write_bag(tmp_path / "mono.bag", 1, frames, index, index / FPS)
