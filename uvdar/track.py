@@ -198,7 +198,24 @@ def _windows(bits: list[list[int]], length: int) -> NDArray[np.int8]:
     return out
 
 
-class SequenceMatcher:
+class _ListsMatcher:
+    """``match`` for a matcher of windows: bit histories given as lists, read once they hold
+    ``min_age`` bits."""
+
+    length: int
+    min_age: int
+
+    def match(self, bits: list[list[int]], prior: NDArray[np.int64] | None = None
+              ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        ready = np.array([len(b) >= self.min_age for b in bits], dtype=bool)
+        return self.match_windows(_windows(bits, self.length), ready, prior)
+
+    def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
+                      prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        raise NotImplementedError
+
+
+class SequenceMatcher(_ListsMatcher):
     """Cyclic matching of the last W frames' bits against the code set seen at every phase.
 
     A frame at time k / fps sees bit ``floor(k bit_rate / fps + phase) mod L`` of a code of L
@@ -242,12 +259,6 @@ class SequenceMatcher:
         self.codes, self._phases = len(codes.bits), len(phases)
         self._templates = table[:, frame_bit].reshape(-1, self.length)  # (codes * phases, W)
 
-    def match(self, bits: list[list[int]], prior: NDArray[np.int64] | None = None
-              ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """``match_windows`` of bit histories given as lists (a history needs one period)."""
-        ready = np.array([len(b) >= self.min_age for b in bits], dtype=bool)
-        return self.match_windows(_windows(bits, self.length), ready, prior)
-
     def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
                       prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """Best code per window (-1: not ready, or no unique match) and its bit errors."""
@@ -269,7 +280,7 @@ class SequenceMatcher:
         return code, errors
 
 
-class FrequencyMatcher:
+class FrequencyMatcher(_ListsMatcher):
     """Blink frequency from the on/off runs of the last ``window`` bits, nearest code within
     ``tolerance`` (relative)."""
 
@@ -299,12 +310,6 @@ class FrequencyMatcher:
         if len(rises) >= 2:
             return self.fps * (len(rises) - 1) / (rises[-1] - rises[0])
         return None
-
-    def match(self, bits: list[list[int]], prior: NDArray[np.int64] | None = None
-              ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """``match_windows`` of bit histories given as lists."""
-        ready = np.array([len(b) >= self.min_age for b in bits], dtype=bool)
-        return self.match_windows(_windows(bits, self.window), ready, prior)
 
     def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
                       prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
