@@ -48,6 +48,7 @@ from uvdar.camera import default_rig  # noqa: E402
 from uvdar.decode import DecoderParams, UvdarDecoder  # noqa: E402
 from uvdar.detect import find_blobs  # noqa: E402
 from uvdar.markers import CodeBook, load_codes, load_layout  # noqa: E402
+from uvdar.track import TrackerParams  # noqa: E402
 
 BINS = [2, 3, 4, 6, 8, 10, 12, 14, 16]
 BEARING_BINS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # degrees from the optical axis
@@ -172,25 +173,33 @@ def _flat(level: float):
     return lambda k, img, rng: perturb.add_light(img, level)
 
 
-CONDITIONS = {  # name -> (image perturbation (frame index, image, rng) or None, recording timing or None)
-    "clean (black background)": (None, None),
-    "grey 62 DN": (_flat(62), None),
-    "grey 118 DN": (_flat(118), None),
-    "grey 200 DN": (_flat(200), None),
+def _salt(k, img, rng):
+    return perturb.salt(perturb.add_light(img, 20), 0.002, rng)
+
+
+STEADY = DecoderParams(tracker=TrackerParams(steady_gate=4.0))
+CONDITIONS = {  # name -> (image perturbation, recording timing, decoder params; None: the default)
+    "clean (black background)": (None, None, None),
+    "grey 62 DN": (_flat(62), None, None),
+    "grey 118 DN": (_flat(118), None, None),
+    "grey 200 DN": (_flat(200), None, None),
     "sky gradient 105-35 DN, 4 DN noise": (lambda k, img, rng: perturb.read_noise(
-        perturb.add_light(img, perturb.gradient(img.shape, 105, 35)), 4.0, rng), None),
+        perturb.add_light(img, perturb.gradient(img.shape, 105, 35)), 4.0, rng), None, None),
     "vignetting 150-30 DN": (
-        lambda k, img, rng: perturb.add_light(img, perturb.vignetting(img.shape, 150, 30)), None),
-    "exposure ramp 0-120 DN": (lambda k, img, rng: perturb.add_light(img, 0.1 * (k % 1200)), None),
-    "sun disc r 40 px": (lambda k, img, rng: perturb.sun(perturb.add_light(img, 30), (640, 80), 40), None),
-    "salt 0.2 %": (lambda k, img, rng: perturb.salt(perturb.add_light(img, 20), 0.002, rng), None),
-    "glare beside near LEDs": (lambda k, img, rng: perturb.glare(img, rng)[0], None),
-    "4 % frames lost at random": (_flat(62), perturb.Timing(drop_rate=0.04)),
-    "every 23rd frame lost": (_flat(62), perturb.Timing(drop_every=23)),
-    "5 % frames repeated": (_flat(62), perturb.Timing(repeat_rate=0.05)),
-    "3 ms stamp jitter": (_flat(62), perturb.Timing(jitter=0.003)),
-    "4 % lost + 3 ms jitter": (_flat(62), perturb.Timing(drop_rate=0.04, jitter=0.003)),
-    "saturated (240 DN)": (_flat(240), None),
+        lambda k, img, rng: perturb.add_light(img, perturb.vignetting(img.shape, 150, 30)), None, None),
+    "exposure ramp 0-120 DN": (lambda k, img, rng: perturb.add_light(img, 0.1 * (k % 1200)), None, None),
+    "sun disc r 40 px": (lambda k, img, rng: perturb.sun(perturb.add_light(img, 30), (640, 80), 40), None,
+                         None),
+    "salt 0.2 %": (_salt, None, None),
+    "salt 0.2 %, gate by track jitter (steady_gate 4)": (_salt, None, STEADY),
+    "clean, gate by track jitter (steady_gate 4)": (None, None, STEADY),
+    "glare beside near LEDs": (lambda k, img, rng: perturb.glare(img, rng)[0], None, None),
+    "4 % frames lost at random": (_flat(62), perturb.Timing(drop_rate=0.04), None),
+    "every 23rd frame lost": (_flat(62), perturb.Timing(drop_every=23), None),
+    "5 % frames repeated": (_flat(62), perturb.Timing(repeat_rate=0.05), None),
+    "3 ms stamp jitter": (_flat(62), perturb.Timing(jitter=0.003), None),
+    "4 % lost + 3 ms jitter": (_flat(62), perturb.Timing(drop_rate=0.04, jitter=0.003), None),
+    "saturated (240 DN)": (_flat(240), None, None),
 }
 
 
@@ -200,14 +209,15 @@ def robustness(duration: float) -> list[dict]:
     cam = scene.rig["left"]
     clean_pairs: set | None = None
     out = []
-    for name, (change, timing) in CONDITIONS.items():
+    for name, (change, timing, params) in CONDITIONS.items():
         rng = np.random.default_rng(0)
         if timing is None:
             index, stamps = np.arange(len(frames)), np.arange(len(frames)) / 60.0
         else:
             index, stamps = perturb.mistime(len(frames), 60.0, timing, rng)
         images = [frames[k].image if change is None else change(int(k), frames[k].image, rng) for k in index]
-        decoder = UvdarDecoder(cam.model, load_layout(), scene.codebook.codes, 60.0, DecoderParams())
+        decoder = UvdarDecoder(cam.model, load_layout(), scene.codebook.codes, 60.0,
+                               params or DecoderParams())
         estimates, fps, naive = timed_decode(decoder, images, stamps)
         rows = [(int(k), int(est.code[j]), est.position[j])
                 for k, est in zip(index, estimates) for j in range(len(est))]

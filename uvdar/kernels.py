@@ -227,10 +227,11 @@ def best_codes(score: Vec, known: NDArray[np.int64], codes: int, phases: int, ma
 
 @njit(cache=True)
 def gated_pairs(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], frame: int, blobs: Vec,
-                gate: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec, bool]:
-    """Track-marker pairs within ``gate`` px of the tracks' predictions at ``frame`` (constant
-    velocity: uv + velocity (frame - last_seen)): rows, columns and distances, and whether they
-    are unambiguous (no track nor marker in two pairs: then matching them all is the assignment)."""
+                gate: Vec) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec, bool]:
+    """Track-marker pairs within each track's ``gate`` (px, ``(n,)``) of its prediction at
+    ``frame`` (constant velocity: uv + velocity (frame - last_seen)): rows, columns and
+    distances, and whether they are unambiguous (no track nor marker in two pairs: then
+    matching them all is the assignment)."""
     n, m = len(uv), len(blobs)
     rows, cols, dist = [], [], []
     row_hits = np.zeros(n, dtype=np.int64)
@@ -241,7 +242,7 @@ def gated_pairs(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], frame: int
         for j in range(m):
             du, dv = pu - blobs[j, 0], pv - blobs[j, 1]
             d2 = du * du + dv * dv
-            if d2 <= gate * gate:
+            if d2 <= gate[i] * gate[i]:
                 rows.append(i)
                 cols.append(j)
                 dist.append(np.sqrt(d2))
@@ -372,7 +373,7 @@ def warm_up() -> None:
     noise_sigma(img, 1, 2)
     positions(np.eye(3)[:2].copy(), i1 * 2, np.ones(4), np.ones(4), 3, 8.0, 6.0, 0.003, 0.004)
     best_codes(np.zeros((1, 4)), i1[:1], 2, 2, 1, 1, i1[:1] - 1)
-    rows, cols, dist, _ = gated_pairs(uv, uv.copy(), i1.copy(), 1, uv.copy(), 8.0)
+    rows, cols, dist, _ = gated_pairs(uv, uv.copy(), i1.copy(), 1, uv.copy(), np.full(2, 8.0))
     pair_matrix(rows, cols, dist, 2, 2, 1e6)
     apply_matches(uv.copy(), uv.copy(), i1.copy(), np.ones(2), np.ones(2), i1.copy(),
                   np.zeros((2, 4), np.int8), i1, i1, uv, np.ones(2), 2, 1, 0.6, 0.3, 0.3)

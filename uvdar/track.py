@@ -57,6 +57,17 @@ class TrackerParams:
     smoothing: float = 0.3  # weight of a sighting's innovation in the track's jitter (EWMA of its square)
     max_jitter: float = 3.0  # px, RMS innovation above which a track's code is not read: a LED's track
     # follows it within a px or two, a track strung through noise pixels jumps within the gate
+    steady_gate: float | None = None  # beyond uvdar_core: a track's gate shrinks to this many of its
+    # RMS innovations (never below min_gate): salt noise stays out of a steady LED's track. None: ``gate``
+    min_gate: float = 3.0  # px
+
+    def __post_init__(self) -> None:
+        if not (self.gate > 0 and self.min_gate > 0 and self.max_jitter > 0 and 0 < self.smoothing <= 1):
+            raise ValueError("TrackerParams.gate, min_gate, max_jitter must be positive, smoothing in (0, 1]")
+        if self.steady_gate is not None and not self.steady_gate > 0:
+            raise ValueError(f"TrackerParams.steady_gate must be positive or None, got {self.steady_gate}")
+        if self.max_missed < 0 or self.history < 1 or self.max_tracks < 1:
+            raise ValueError("TrackerParams.max_missed must be >= 0, history and max_tracks >= 1")
 
 
 class MarkerTracker:
@@ -128,12 +139,15 @@ class MarkerTracker:
         self.bits[:, col] = 0
         matched = np.zeros(len(blobs), dtype=bool)
         if len(self) and len(blobs):
+            gate = np.full(len(self), p.gate)
+            if p.steady_gate is not None:
+                gate = np.clip(p.steady_gate * np.sqrt(self.jitter2), p.min_gate, p.gate)
             r, c, dist, simple = kernels.gated_pairs(self.uv, self.velocity, self.last_seen, frame, blobs.uv,
-                                                     p.gate)
+                                                     gate)
             if len(r) and not simple:  # markers contend for tracks: the optimal assignment
                 rows_in, cols_in, sub = kernels.pair_matrix(r, c, dist, len(self), len(blobs), 1e6)
                 r_opt, c_opt = linear_sum_assignment(sub)
-                good = sub[r_opt, c_opt] <= p.gate
+                good = sub[r_opt, c_opt] < 1e6
                 r, c = rows_in[r_opt[good]], cols_in[c_opt[good]]
             if len(r):
                 matched = kernels.apply_matches(self.uv, self.velocity, self.last_seen, self.intensity,

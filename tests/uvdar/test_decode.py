@@ -12,7 +12,7 @@ from uvdar.decode import DecoderParams, UvdarDecoder
 from uvdar.detect import Blobs, detect_blobs, detect_fast_ring
 from uvdar.markers import CodeSet, load_codes, load_layout
 from uvdar.pose import SpreadModel, estimate_position
-from uvdar.track import FrequencyMatcher, MarkerTracker, SequenceMatcher
+from uvdar.track import FrequencyMatcher, MarkerTracker, SequenceMatcher, TrackerParams
 
 
 def frame_with(points, size=(480, 752), background=40):
@@ -89,6 +89,22 @@ def test_tracks_keep_dark_leds_and_record_their_bits():
         tracker.update(k, Blobs(uv, np.ones(len(uv)), np.ones(len(uv), dtype=np.int64)))
     assert len(tracker.tracks) == 1
     np.testing.assert_array_equal(tracker.tracks[0].bits[-8:], np.roll(code, -(24 % 8)).astype(int))
+
+
+@pytest.mark.parametrize(("steady_gate", "noise_taken"), [(None, True), (4.0, False)])
+def test_a_steady_track_s_gate_can_shrink_to_keep_noise_out(steady_gate, noise_taken):
+    """A LED tracked for 20 frames moving 0.8 px a frame, then dark: a noise pixel 5 px from its
+    prediction joins the track (bit 1) within the fixed 8 px gate, not within a gate of 4 RMS
+    innovations (at least 3 px)."""
+    tracker = MarkerTracker(TrackerParams(steady_gate=steady_gate))
+    one = lambda uv: Blobs(np.array([uv], float), np.ones(1), np.ones(1, dtype=np.int64))  # noqa: E731
+    for k in range(20):
+        tracker.update(k, one([100.0 + 0.8 * k, 200.0]))
+    tracker.update(20, one([100.0 + 0.8 * 20, 205.0]))
+    bits = tracker.tracks[0].bits
+    assert bits[-1] == int(noise_taken) and len(tracker) == (1 if noise_taken else 2)
+    with pytest.raises(ValueError, match="steady_gate"):
+        TrackerParams(steady_gate=0.0)
 
 
 def test_cyclic_matching_identifies_every_code_from_any_phase_with_one_error():
