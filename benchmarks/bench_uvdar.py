@@ -42,7 +42,7 @@ from _common import write_result  # noqa: E402
 from synth_data import perturb  # noqa: E402
 from synth_data import scene as sc  # noqa: E402
 from synth_data.analytic import AnalyticRenderer, SensorParams  # noqa: E402
-from synth_data.scoring import identity_errors  # noqa: E402
+from synth_data.scoring import coverage, identity_errors  # noqa: E402
 from synth_data.uvdar_style import UvdarStyleRenderer  # noqa: E402
 from uvdar.camera import default_rig  # noqa: E402
 from uvdar.decode import DecoderParams, UvdarDecoder  # noqa: E402
@@ -224,7 +224,6 @@ def robustness(duration: float) -> list[dict]:
         total, wrong, pairs = identity_errors(rows, frames)
         if clean_pairs is None:
             clean_pairs = pairs
-        kept = {p for p in clean_pairs if p[0] in set(index.tolist())}
         rel = []
         for k, est in zip(index, estimates):
             truth = frames[k].truth
@@ -236,7 +235,7 @@ def robustness(duration: float) -> list[dict]:
                     if 3.0 <= r <= 12.0:
                         rel.append(float(np.linalg.norm(est.position[j] - centre)) / r)
         out.append({"condition": name, "frames": len(index), "rows": total,
-                    "coverage": len(pairs & kept) / max(len(kept), 1),
+                    "coverage": coverage(pairs, clean_pairs, index),
                     "wrong_identity": wrong / max(total, 1),
                     "median_relative_error_3_12m": float(np.median(rel)) if rel else None,
                     "lost_reported": decoder.clock.dropped, "repeated_reported": decoder.clock.repeated,

@@ -105,6 +105,7 @@ def _sim_list(args: argparse.Namespace) -> int:
 def _decode(args: argparse.Namespace) -> int:
     from uvdar.camera import load
     from uvdar.decode import DecoderParams, UvdarDecoder
+    from uvdar.detect import DetectParams
     from uvdar.io import decode_file, nominal_rate, open_source
     from uvdar.markers import load_codes, load_layout
 
@@ -124,7 +125,8 @@ def _decode(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.mask}: mask of {mask_img.shape[1]}x{mask_img.shape[0]} px does not "
                              f"match the calibration's {camera.width}x{camera.height}")
         mask = mask_img > 0
-    params = DecoderParams(detector=args.detector, threshold=args.threshold, contrast=args.contrast)
+    params = DecoderParams(detector=args.detector, threshold=args.threshold,
+                           detection=DetectParams(contrast=args.contrast))
     decoder = UvdarDecoder(camera, layout, codes, fps, params, mask=mask)
     summary = decode_file(source, decoder, Path(args.out), camera_name=args.camera_name,
                           video=Path(args.video) if args.video else None, progress=not args.quiet)

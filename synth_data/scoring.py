@@ -33,3 +33,11 @@ def identity_errors(rows: Iterable[tuple[int, int, NDArray[np.float64]]], frames
         else:
             pairs.add((int(k), int(code)))
     return total, wrong, pairs
+
+
+def coverage(pairs: set[tuple[int, int]], reference: set[tuple[int, int]], frames: Iterable[int]) -> float:
+    """The share of the ``reference`` (frame, code) pairs (a decode of every frame) in ``frames``
+    (the frames a recording kept) that ``pairs`` (a decode of those frames) still has."""
+    kept = set(int(k) for k in frames)
+    wanted = {p for p in reference if p[0] in kept}
+    return len(pairs & wanted) / max(len(wanted), 1)

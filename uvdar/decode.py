@@ -71,9 +71,8 @@ class DecoderParams:
     threshold: int = 50  # DN, absolute floor (real images: 50; the standard simulation: 100 in its launch
     # files)
     max_area: int = 400  # px, larger bright regions (the sun) are not markers
-    contrast: int = DetectParams.contrast  # DN, least rise of a marker above the local background
-    detection: DetectParams = DetectParams()  # the rest of the detector's tuning (its threshold,
-    # max_area and contrast are the three fields above)
+    detection: DetectParams = DetectParams()  # the rest of the detector's tuning (contrast, glare...;
+    # its threshold and max_area are the two fields above)
     max_errors: int = 1  # bit errors allowed in cyclic code matching
     tracker: TrackerParams = TrackerParams()
     # Targets whose code several vehicles may show at once (the active-mode code f_AM of
@@ -85,8 +84,7 @@ class DecoderParams:
 
     def detect_params(self) -> DetectParams:
         """The detector's parameters."""
-        return replace(self.detection, threshold=self.threshold, max_area=self.max_area,
-                       contrast=self.contrast)
+        return replace(self.detection, threshold=self.threshold, max_area=self.max_area)
 
 
 def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
@@ -212,20 +210,23 @@ class UvdarDecoder:
         hint = None if self.background is None else int(self.background.threshold.min())
         blobs, self.background = find(image, self._detect, self.mask, hint=hint)
         self.blobs = blobs
-        if self.background.headroom < 1.0 - self._detect.saturated_fraction:
+        bg = self.background
+        if bg.headroom < 1.0 - self._detect.saturated_fraction:
             self.saturated_frames += 1
-            if self.saturated_frames == 1:
-                log.warning("%.0f %% of a %dx%d frame has no headroom above its background (saturated): "
-                            "markers there cannot be seen; lower the exposure or gain (further saturated "
-                            "frames are counted, not reported)", 100 * (1 - self.background.headroom),
-                            image.shape[1], image.shape[0])
-        elif self.background.cluttered:
+            self._warn_first(self.saturated_frames, f"{100 * (1 - bg.headroom):.0f} % of a {image.shape[1]}x"
+                             f"{image.shape[0]} frame has no headroom above its background (saturated): "
+                             "markers there cannot be seen; lower the exposure or gain")
+        elif bg.cluttered:
             self.cluttered_frames += 1
-            if self.cluttered_frames == 1:
-                log.warning("%.1f %% of a frame's pixels rise above its background (noise, glitter, a "
-                            "reflection): no markers read in such frames (further ones are counted, not "
-                            "reported)", 100 * self.background.bright)
+            self._warn_first(self.cluttered_frames, f"{100 * bg.bright:.1f} % of a frame's pixels rise above "
+                             "its background (noise, glitter, a reflection): no markers read in such frames")
         return blobs
+
+    @staticmethod
+    def _warn_first(count: int, message: str) -> None:
+        """Log ``message`` for the first frame of its kind; the others are only counted."""
+        if count == 1:
+            log.warning("%s (further ones are counted, not reported)", message)
 
     def _instances(self, members: NDArray[np.int64], pred: Vec) -> list[int]:
         """Instance labels of the tracks ``members`` (rows of the tracker) showing one shared
@@ -266,12 +267,6 @@ class UvdarDecoder:
         ``t`` defaults to ``frame / fps``."""
         if self.clock.advance(frame / self.fps if t is None else t):
             self._groups = self._follow(image)
-
-    def skip(self, frame: int, t: float) -> TargetEstimates:
-        """A frame at ``t`` whose image must not be read (a repeated buffer): its bits are
-        unknown to the code matching; the estimates are those of the tracks as they are."""
-        self.clock.advance(t)
-        return self._estimate(frame, t)
 
     def _follow(self, image: NDArray[np.uint8]) -> tuple[list[tuple[int, int]], NDArray[np.int64],
                                                         NDArray[np.int64]]:

@@ -187,17 +187,14 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
         return none, none, 0, none, bg
     nz = cv2.findNonZero(binary).reshape(-1, 2)
     us, vs = nz[:, 0].astype(np.int64), nz[:, 1].astype(np.int64)
-    if not label:
-        if varies:
-            keep = img[vs, us] > bg.threshold[vs // bg.tile, us // bg.tile]
-            us, vs = us[keep], vs[keep]
-        return us, vs, 0, none, bg
-    if count > params.sparse_limit:
-        n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_SAUF)
-        return us, vs, n - 1, labels[vs, us].astype(np.int64) - 1, bg
-    if varies:
+    if varies:  # a few pixels above the lowest threshold: each against its own cell's
         keep = img[vs, us] > bg.threshold[vs // bg.tile, us // bg.tile]
         us, vs = us[keep], vs[keep]
+    if not label:
+        return us, vs, 0, none, bg
+    if count > params.sparse_limit:  # many (the binary is final here): one OpenCV labelling
+        n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_SAUF)
+        return us, vs, n - 1, labels[vs, us].astype(np.int64) - 1, bg
     n, lab = kernels.components(us, vs)
     return us, vs, n, lab, bg
 

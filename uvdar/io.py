@@ -86,7 +86,7 @@ def _images(folder: Path) -> list[Path]:
 def _probe_interval(stamps: list[float]) -> float | None:
     """The frame interval of the first stamps, or None where they carry no timing."""
     try:
-        return frame_interval(stamps) if len(stamps) >= 2 else None
+        return frame_interval(stamps)
     except ValueError:
         return None
 

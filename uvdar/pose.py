@@ -25,7 +25,6 @@ from uvdar import kernels
 from uvdar.markers import LedLayout
 
 Vec = NDArray[np.float64]
-_EYE3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -116,51 +115,35 @@ def estimate_position(bearings: Vec, model: SpreadModel, bearing_std: float = 0.
     b = np.asarray(bearings, dtype=np.float64).reshape(-1, 3)
     if len(b) == 0:
         raise ValueError("no bearings")
-    centre = b.sum(axis=0)
-    centre /= np.sqrt(centre @ centre)
-    if len(b) == 1:
-        n_spots, spread = 1, 0.0
-    else:
-        ang = np.arccos(np.clip(b @ b.T, -1.0, 1.0))
-        n_spots = count_spots(ang < spot_merge)
-        spread = float(ang.max())
+    centre = b.mean(axis=0)
+    centre /= np.linalg.norm(centre)
+    ang = np.arccos(np.clip(b @ b.T, -1.0, 1.0))
+    # Group markers into spots by single linkage on the angle.
+    spot = np.arange(len(b))
+    for i in range(len(b)):
+        for j in range(i + 1, len(b)):
+            if ang[i, j] < spot_merge:
+                spot[spot == spot[j]] = spot[i]
+    n_spots = len(np.unique(spot))
+    spread = float(ang.max())
     k = min(n_spots, model.spot_count)
     if k >= 2 and np.isfinite(model.mean[k]) and spread > 0:
         r = model.mean[k] / spread
         s_r = np.hypot(model.std[k] / spread, r * bearing_std / spread)
     else:
         r, s_r = model.default_range, model.default_range_std
-    outer = centre[:, None] * centre[None, :]
-    across = (r * bearing_std) ** 2
-    cov = (s_r**2 - across) * outer + across * _EYE3
+    outer = np.outer(centre, centre)
+    cov = s_r**2 * outer + (r * bearing_std) ** 2 * (np.eye(3) - outer)
     return PoseEstimate(position=centre * r, covariance=cov, n_markers=len(b))
-
-
-def count_spots(near: NDArray[np.bool_]) -> int:
-    """Groups of markers under single linkage: the connected components of a symmetric
-    ``(m,m)`` adjacency whose diagonal is set. Markers with at most one neighbour each (the
-    common case: two LEDs per arm end) are counted directly; chains by squaring the
-    reachability until it holds (log2 m products)."""
-    m = len(near)
-    degree = np.count_nonzero(near, axis=1) - 1
-    if degree.max(initial=0) <= 1:
-        return m - int(degree.sum()) // 2
-    reach = near.astype(np.float64)
-    for _ in range(int(np.ceil(np.log2(m)))):
-        nxt = np.minimum(reach @ reach, 1.0)
-        if np.array_equal(nxt, reach):
-            break
-        reach = nxt
-    first = np.argmax(reach > 0, axis=1)  # each marker's lowest-index companion
-    return int(np.count_nonzero(first == np.arange(m)))
 
 
 def estimate_positions(bearings: Vec, starts: NDArray[np.int64], model: SpreadModel,
                        bearing_std: float = 0.003, spot_merge: float = 0.004) -> tuple[Vec, Vec]:
-    """``estimate_position`` of several targets at once: their markers' unit bearings
-    ``(n,3)`` one target after another, target k's rows from ``starts[k]`` to ``starts[k+1]``
-    (``(k+1,)``, increasing, ``starts[-1] == n``). Returns positions ``(k,3)`` m and
-    covariances ``(k,3,3)`` m^2, as ``estimate_position`` gives them one by one."""
+    """``estimate_position`` of several targets at once, compiled (``uvdar.kernels.positions``):
+    their markers' unit bearings ``(n,3)`` one target after another, target k's rows from
+    ``starts[k]`` to ``starts[k+1]`` (``(k+1,)``, increasing, ``starts[-1] == n``). Returns
+    positions ``(k,3)`` m and covariances ``(k,3,3)`` m^2, as ``estimate_position`` gives them
+    one by one."""
     b = np.ascontiguousarray(bearings, dtype=np.float64).reshape(-1, 3)
     starts = np.asarray(starts, dtype=np.int64)
     if len(starts) < 1 or starts[0] != 0 or starts[-1] != len(b) or np.any(np.diff(starts) <= 0):

@@ -40,8 +40,6 @@ def frame_interval(stamps: ArrayLike) -> float:
         if clock.advance(float(stamp)):
             slots.append(clock.slot)
             times.append(stamp)
-    if len(slots) < 2:
-        return guess
     return float(np.polyfit(np.asarray(slots, dtype=np.float64), np.asarray(times), 1)[0])
 
 
@@ -75,7 +73,7 @@ class FrameClock:
     def advance(self, t: float) -> int:
         """Grid frames from the previous frame to one at ``t`` (s); the first frame is 1."""
         t = float(t)
-        if self.grid_t is None or self.last_t is None:
+        if self.grid_t is None:
             self.grid_t, self.last_t, self.slot, self.placed = t, t, 0, 1
             return 1
         if t < self.last_t - 0.5 * self.interval:

@@ -70,6 +70,9 @@ class TrackerParams:
             raise ValueError("TrackerParams.max_missed must be >= 0, history and max_tracks >= 1")
 
 
+_FIELDS = ("ids", "uv", "velocity", "last_seen", "start", "hits", "intensity", "code", "jitter2", "bits")
+
+
 class MarkerTracker:
     """Tracks of all markers of one camera, as arrays (one row per live track, oldest first).
 
@@ -116,9 +119,10 @@ class MarkerTracker:
     def tracks(self) -> list[Track]:
         """The live tracks as objects (a snapshot: for inspection and drawing)."""
         out = []
+        history = self.window(self.params.history)
         for i in range(len(self)):
             age = min(int(self.frame - self.start[i]) + 1, self.params.history)
-            bits = self.window(age)[i].tolist() if age > 0 else []
+            bits = history[i, self.params.history - age:].tolist()
             out.append(Track(int(self.ids[i]), self.uv[i].copy(), self.velocity[i].copy(),
                              int(self.last_seen[i]), bits, int(self.hits[i]), float(self.intensity[i])))
         return out
@@ -165,21 +169,16 @@ class MarkerTracker:
             k = len(new)
             bits = np.full((k, hist), UNKNOWN, dtype=np.int8)
             bits[:, col] = 1
-            self.ids = np.concatenate([self.ids, self._next_id + np.arange(k)])
+            rows = {"ids": self._next_id + np.arange(k), "uv": blobs.uv[new], "velocity": np.zeros((k, 2)),
+                    "last_seen": np.full(k, frame), "start": np.full(k, frame),
+                    "hits": np.ones(k, dtype=np.int64), "intensity": blobs.intensity[new],
+                    "code": np.full(k, -1), "jitter2": np.full(k, (p.gate / 2) ** 2), "bits": bits}
+            for name in _FIELDS:
+                setattr(self, name, np.concatenate([getattr(self, name), rows[name]]))
             self._next_id += k
-            self.uv = np.concatenate([self.uv, blobs.uv[new]])
-            self.velocity = np.concatenate([self.velocity, np.zeros((k, 2))])
-            self.last_seen = np.concatenate([self.last_seen, np.full(k, frame)])
-            self.start = np.concatenate([self.start, np.full(k, frame)])
-            self.hits = np.concatenate([self.hits, np.ones(k, dtype=np.int64)])
-            self.intensity = np.concatenate([self.intensity, blobs.intensity[new]])
-            self.code = np.concatenate([self.code, np.full(k, -1)])
-            self.jitter2 = np.concatenate([self.jitter2, np.full(k, (p.gate / 2) ** 2)])
-            self.bits = np.concatenate([self.bits, bits])
 
     def _keep(self, rows: NDArray[np.bool_]) -> None:
-        for name in ("ids", "uv", "velocity", "last_seen", "start", "hits", "intensity", "code", "jitter2",
-                     "bits"):
+        for name in _FIELDS:
             setattr(self, name, getattr(self, name)[rows])
 
 

@@ -13,7 +13,7 @@ import pytest
 from sim.cli import main
 from synth_data import perturb
 from synth_data.scenario import load_scenario
-from synth_data.scoring import identity_errors
+from synth_data.scoring import coverage, identity_errors
 from synth_data.uvdar_style import UvdarStyleRenderer
 from uvdar import DATA
 from uvdar.decode import UvdarDecoder
@@ -100,8 +100,7 @@ def test_lost_repeated_and_jittered_frames_keep_the_codes(hover_style, timing):
     index, stamps = perturb.mistime(len(frames), FPS, timing, np.random.default_rng(5))
     rows, decoder = decode_api(sc, frames, index, stamps)
     n, wrong, pairs = identity_errors(rows, frames)
-    kept = {p for p in pairs_full if p[0] in set(index.tolist())}
-    assert len(pairs & kept) >= 0.95 * len(kept)
+    assert coverage(pairs, pairs_full, index) >= 0.95
     assert wrong <= 0.01 * n
     assert wrong_full <= 0.01 * n_full
     assert decoder.clock.dropped == index[-1] + 1 - len(np.unique(index))
@@ -192,8 +191,7 @@ def test_bags_with_lost_frames_decode_without_fps(hover_style, tmp_path, capsys,
     full, rows = read_rows(tmp_path / "full.csv"), read_rows(tmp_path / "lossy.csv")
     _, _, pairs_full = identity_errors(full, frames)
     n, wrong, pairs = identity_errors(rows, frames)
-    kept = {p for p in pairs_full if p[0] in set(index.tolist())}
-    assert len(pairs & kept) >= 0.95 * len(kept)
+    assert coverage(pairs, pairs_full, index) >= 0.95
     assert wrong <= 0.01 * n
 
 
