@@ -301,6 +301,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("runs/study"), help="sweep folders (resumable)")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_study.json"))
+    ap.add_argument("--chapter5-only", action="store_true",
+                    help="re-run only chapter 5 with the sensor model (and its comparisons) and "
+                         "replace those sections of an existing --out, keeping the others")
     args = ap.parse_args(argv)
     n = 5 if args.quick else args.seeds
     seeds = list(range(n))
@@ -308,6 +311,13 @@ def main(argv: list[str] | None = None) -> int:
     ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
     res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
     study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
+    if args.chapter5_only:
+        import json
+
+        old = json.loads(args.out.read_text()) if args.out.is_file() else {}
+        old.pop("machine", None)
+        write_result(args.out, {**old, **study})
+        return 0
     render_seeds = seeds[:1] if args.quick else seeds
     ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
     res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)

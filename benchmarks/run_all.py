@@ -27,6 +27,7 @@ BENCHES = {
     "bench_render": True,
     "bench_uvdar": True,
     "bench_tracking": True,
+    "bench_escape": True,
     "bench_obstacles": False,
     "bench_detector": True,
     "bench_sim": True,
@@ -264,6 +265,32 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             f"{_f(kf['escape_reaction']['seen_within_2s'], pct=True)} |",
             "",
         ]
+
+    es = _load(out, "bench_escape")
+    if es:
+        lines += [
+            "## Reading an escape without communication",
+            "",
+            "`bench_escape.py`, closed loop, seeds from "
+            f"{es['seeds_from']} (states {es['seeds']['states']}, model {es['seeds']['model']}, "
+            f"render {es['seeds']['render']} per row): MAVs that leave Normal mode on the route "
+            "scenarios (no predator, 90 degree turns at 2 m/s, 60 s) against t_r in Table 5.4 "
+            "(states) or 5.8 (UVDAR, the active-mode LED code off), over each test's threshold. "
+            "(4.8) with the hover gate of 0.2 m/s; t_r < 0 is an escape read before any MAV saw "
+            "the predator. Shipped: (4.8) 0.75 in the thesis, the change test 0.02 (states) and "
+            "0.5 (UVDAR).",
+            "",
+            "| sensing | test | threshold | false escapes on the route | median t_r [s] | max t_r [s] "
+            "| runs read | MAV-predator contacts |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['sensing']} | {r['test']} | {r['threshold']:g} | "
+            f"{_f(r['false_escape_rate'], pct=True)} | {_f(r['t_r_median'])} | {_f(r['t_r_max'])} | "
+            f"{_f(r['read'], pct=True)} | {r['mav_predator']} |"
+            for r in es["rows"]
+        ]
+        lines += ["", f"![escape reading]({plots_prefix}bench_escape.png)", ""]
 
     uv = _load(out, "bench_uvdar")
     if uv:

@@ -19,8 +19,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controller import forces
+from controller.change import ChangeState, change_step
 from controller.obstacles import nearest_per_cluster
-from controller.params import PassiveTrigger, SwarmParams
+from controller.params import ChangeParams, PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 
@@ -120,6 +121,8 @@ class EscapeMemory:
     previous_velocity: dict[int, Vec] = field(default_factory=dict)  # for delta (4.8)
     active_by_message: bool = False  # Active because a message reported a predator (4.5)
     last_predators: Vec = field(default_factory=lambda: np.zeros((0, 3)))  # (n,3) world, m
+    change: dict[int, ChangeState] = field(default_factory=dict)  # the change test, per neighbour
+    t_previous: float | None = None  # s, the last step's time
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,8 @@ class Observation:
     predators: Vec  # (n,3) m, predators detected by the agent itself, relative to it
     obstacle_points: Vec  # (n,3) m, relative to the agent
     messages: tuple[Message, ...] = ()
+    # (3,) m/s: own velocity when the neighbours were measured (SwarmObservation.velocity_ref)
+    velocity_ref: Vec | None = None
 
 
 @dataclass(frozen=True)
@@ -174,17 +179,40 @@ def velocity_variance(v_now: ArrayLike, v_prev: ArrayLike) -> Vec:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)  # (4.8)
 
 
-def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams) -> bool:
+def _change_memory(memory: EscapeMemory, nb: Neighbours, own_velocity: Vec, t: float,
+                   params: ChangeParams) -> dict[int, ChangeState]:
+    """One step of the change test (controller.change) for each neighbour seen now."""
+    if len(nb) == 0:
+        return {}
+    ids = [int(i) for i in nb.ids]
+    blank = ChangeState.fresh(np.zeros(3))
+    rows = [memory.change.get(i, blank) for i in ids]
+    prev = ChangeState(np.stack([r.u for r in rows]), np.stack([r.a_mean for r in rows]),
+                       np.array([r.g for r in rows]), np.array([r.age for r in rows]))
+    known = np.array([i in memory.change for i in ids])
+    dt = 0.0 if memory.t_previous is None else t - memory.t_previous
+    new = change_step(prev, known, nb.velocity - own_velocity, dt, params)
+    return {i: new[k] for k, i in enumerate(ids)}
+
+
+def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams,
+                      change: dict[int, ChangeState]) -> bool:
     """Section 4.4.2: does a neighbour's behaviour reveal a predator?
 
     The active-mode LED code counts from any MAV the agent sees; the velocity variance
-    delta (4.8) is computed for the neighbours within r_B.
+    delta (4.8) is computed for the neighbours within r_B, and so is the change test
+    (``change``: this step's state, beyond the thesis).
     """
     esc = params.escape
     assert esc is not None
+    near = forces.neighbourhood(nb.rel_pos, params.r_b)
+    if esc.change is not None and any(  # beyond the thesis: besides the trigger (ChangeParams)
+            near[i] and change[int(nid)].g > esc.change.threshold for i, nid in enumerate(nb.ids)):
+        return True
     if esc.passive_trigger is PassiveTrigger.LED_CODE:
         return bool(np.any(nb.active_code))
-    near = forces.neighbourhood(nb.rel_pos, params.r_b)
+    if esc.passive_trigger is PassiveTrigger.CHANGE:
+        return False
     known = [i for i, nid in enumerate(nb.ids) if near[i] and int(nid) in memory.previous_velocity]
     if not known:
         return False
@@ -211,8 +239,11 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     t_last = t if len(seen) else memory.t_last_detection
     last_predators = seen + own_pos if len(seen) else memory.last_predators
     prev_vel = {int(i): v.copy() for i, v in zip(obs.neighbours.ids, obs.neighbours.velocity)}
+    own_ref = obs.own.velocity if obs.velocity_ref is None else obs.velocity_ref
+    change = (_change_memory(memory, obs.neighbours, own_ref, t, esc.change)
+              if esc.change is not None else {})
     base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
-                   active_by_message=False, last_predators=last_predators)
+                   active_by_message=False, last_predators=last_predators, change=change, t_previous=t)
 
     # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode.
     if np.any(dist < esc.d_e1):
@@ -252,7 +283,7 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
         return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
     # 4.4.2: a Normal agent (or one whose Active mode just ended) turns Passive on a
     # neighbour's velocity variance or active-mode LED code, and starts Tmr.
-    if _passive_evidence(memory, obs.neighbours, params):
+    if _passive_evidence(memory, obs.neighbours, params, base.change):
         return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t), np.zeros((0, 3))
     return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
 
@@ -337,12 +368,13 @@ class EscapeController:
 
     def step(self, own: AgentState, neighbours: Neighbours, predators: ArrayLike,
              obstacle_points: ArrayLike, messages: tuple[Message, ...] | list[Message],
-             t: float) -> Decision:
+             t: float, velocity_ref: ArrayLike | None = None) -> Decision:
         """One control step at time ``t`` (s); see ``Observation`` for the inputs' frames."""
         if self._t_prev is not None and t < self._t_prev:
             raise ValueError(f"control step at t={t} s is earlier than the last one ({self._t_prev} s)")
         obs = Observation(own, neighbours, forces.as_points(predators, "predators"),
-                          forces.as_points(obstacle_points, "obstacle_points"), tuple(messages))
+                          forces.as_points(obstacle_points, "obstacle_points"), tuple(messages),
+                          None if velocity_ref is None else np.asarray(velocity_ref, float).reshape(3))
         if self.params.has_escape:
             self.memory, predators_world = next_mode(self.memory, obs, t, self.params,
                                                      self.communication)

@@ -123,6 +123,45 @@ class PassiveTrigger(str, Enum):
 
     VELOCITY = "velocity"  # a neighbour's velocity variance delta (4.8) above delta_TH
     LED_CODE = "led_code"  # a neighbour shows the active-mode blink code f_AM
+    CHANGE = "change"  # beyond the thesis: the change test of ChangeParams alone
+
+
+@dataclass(frozen=True)
+class ChangeParams:
+    """Beyond the thesis: a CUSUM change test (Page 1954) on each neighbour's acceleration
+    relative to the agent's own, which reads an escape from smooth motion (``controller.change``).
+
+    (4.8) compares two consecutive velocities: a neighbour that accelerates smoothly away from
+    a predator never changes its velocity by delta_TH in one control step, and filtered
+    velocities smooth the change further. An escape is instead a sudden, sustained change of
+    the neighbour's acceleration that the agent itself does not share: a step in the Escape
+    force (4.1) or the Following force (4.5), where Boids' forces vary smoothly with the
+    neighbours' positions and a manoeuvre of the whole swarm (a route's turn) moves every
+    member alike. Per neighbour, with ``u`` its velocity relative to the agent and
+    ``a = du/dt`` its relative acceleration:
+
+        e_k = |a_k - abar_{k-1}|                    deviation from the recent mean
+        g_k = max(0, g_{k-1} + (e_k - drift) dt)    one-sided CUSUM, m/s
+        abar_k = abar_{k-1} + (a_k - abar_{k-1}) dt / memory
+
+    and the neighbour reveals an escape when ``g_k > threshold``. ``drift`` is the deviation
+    that smooth flocking and sensing noise reach; ``threshold`` the velocity that a larger
+    deviation must accumulate (detection after about ``threshold / (step - drift)`` s for a
+    step of the relative acceleration). The defaults suit states sharing (exact velocities);
+    UVDAR's filtered velocities need a larger drift (the shipped UVDAR scenarios say theirs).
+    """
+
+    drift: float = 0.3  # m/s^2, CUSUM reference value
+    threshold: float = 0.02  # m/s, CUSUM decision interval h
+    memory: float = 0.5  # s, time constant of the mean relative acceleration
+    smoothing: float = 0.0  # s, time constant of an exponential smoothing of u; 0: none
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "drift", "threshold", "memory")
+        if not (isinstance(self.smoothing, (int, float)) and math.isfinite(self.smoothing)
+                and self.smoothing >= 0):
+            raise ValueError(f"ChangeParams.smoothing must be a non-negative number of seconds, "
+                             f"got {self.smoothing!r}")
 
 
 @dataclass(frozen=True)
@@ -140,9 +179,14 @@ class EscapeParams:
     # gives delta ~ 1), so a neighbour counts only when it moves faster than this in one of
     # the two steps. 0 is the thesis' test exactly.
     delta_min_speed: float = 0.0
+    # Beyond the thesis: the change test (ChangeParams), read besides passive_trigger (with
+    # passive_trigger 'change', alone). None: the thesis' trigger only.
+    change: ChangeParams | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
+        if self.passive_trigger is PassiveTrigger.CHANGE and self.change is None:
+            raise ValueError("EscapeParams.change is required when passive_trigger is 'change'")
         if not self.delta_min_speed >= 0:
             raise ValueError("EscapeParams.delta_min_speed must be non-negative")
         _check_positive(self, "k_e", "d_e1", "d_e2", "t_nd", "t_esc")
@@ -251,6 +295,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "escape"): EscapeParams,
     (SwarmParams, "following"): FollowingParams,
     (SwarmParams, "braking"): BrakingParams,
+    (EscapeParams, "change"): ChangeParams,
     (ModeParams, "cohesion"): CohesionParams,
     (ModeParams, "separation"): SeparationParams,
 }

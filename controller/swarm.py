@@ -18,8 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import forces
+from controller.change import ChangeState, change_step
 from controller.escape import MAX_REPORTED, EscapeMode
-from controller.params import PassiveTrigger, SwarmParams
+from controller.params import ChangeParams, PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -69,6 +70,13 @@ class SwarmObservation:
     predators: Padded  # relative positions of predators the agent detects itself
     obstacles: Padded  # relative obstacle points
     reported: Padded  # world positions of predators in Active messages the agent received
+    # (N,3) m/s^2, beyond the thesis: the migration term of a route (sim.scenario.RouteSpec),
+    # added to the Total force of every mode; None: no route
+    migration: Vec | None = None
+    # (N,3) m/s: the agent's own velocity at the instant its neighbours' states were measured
+    # (states sharing: sent, a latency ago), against which the change test (ChangeParams) reads
+    # their relative motion; None: ``velocity``
+    velocity_ref: Vec | None = None
 
     @property
     def nbr_mask(self) -> Mask:
@@ -99,6 +107,7 @@ class SwarmMemory:
     prev_ids: NDArray[np.int64]  # (N,K') neighbours of the last step
     prev_vel: Vec  # (N,K',3)
     t_prev: float | None = None
+    change: ChangeState | None = None  # the change test's state (ChangeParams), aligned with prev_ids
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -163,50 +172,72 @@ def _nearest(p: Padded, origin: Vec, k: int) -> Padded:
     return Padded(p.values[rows, order], p.mask[rows, order])
 
 
+def _align(prev_ids: NDArray[np.int64], ids: NDArray[np.int64]) -> tuple[Mask, NDArray[np.int64]]:
+    """Match each agent's current neighbours ``ids`` ``(N,K)`` with the same ids in its row of
+    ``prev_ids`` ``(N,K')``: whether each was there ``(N,K)`` and its flat index into
+    ``(N*K')`` arrays laid out like ``prev_ids`` (0 where not found)."""
+    n, k = ids.shape
+    if k == 0 or prev_ids.shape[1] == 0:
+        return np.zeros((n, k), dtype=bool), np.zeros((n, k), np.int64)
+    if prev_ids.shape == ids.shape and np.all((prev_ids == ids) | (prev_ids < 0) | (ids < 0)):
+        # Every neighbour seen now and then sits in the same slot as last step.
+        return (ids >= 0) & (prev_ids == ids), np.arange(n * k).reshape(n, k)
+    top = int(max(ids.max(), prev_ids.max()))
+    if top < 512:
+        # Small id space: scatter last step's flat indices into an (agent, id) table, gather.
+        rows = np.broadcast_to(np.arange(n)[:, None], prev_ids.shape)
+        ok = prev_ids >= 0
+        table = np.full((n, top + 1), -1, np.int64)
+        table[rows[ok], prev_ids[ok]] = np.arange(prev_ids.size).reshape(prev_ids.shape)[ok]
+        src = table[np.arange(n)[:, None], np.maximum(ids, 0)]
+        found = (src >= 0) & (ids >= 0)
+        return found, np.where(found, src, 0)
+    # Sort (agent, id) keys of the last step and search the current ones.
+    big = top + 2
+    rows = np.arange(n)[:, None]
+    prev_key = np.where(prev_ids >= 0, rows * big + prev_ids, -1).ravel()
+    order = np.argsort(prev_key)
+    sorted_keys = prev_key[order]
+    key = (rows * big + ids).ravel()
+    pos = np.clip(np.searchsorted(sorted_keys, key), 0, len(sorted_keys) - 1)
+    found = (sorted_keys[pos] == key) & (ids.ravel() >= 0)
+    return found.reshape(n, k), np.where(found, order[pos], 0).reshape(n, k)
+
+
 def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delta_th: float,
                        min_speed: float = 0.0) -> Mask:
     """Per agent: delta (4.8) above delta_TH for a neighbour within r_B seen at the last step too."""
-    n, k = obs.nbr_ids.shape
-    if k == 0 or mem.prev_ids.shape[1] == 0:
-        return np.zeros(n, dtype=bool)
-    same_shape = mem.prev_ids.shape == obs.nbr_ids.shape
-    if same_shape and np.all((mem.prev_ids == obs.nbr_ids) | (mem.prev_ids < 0) | (obs.nbr_ids < 0)):
-        # Every neighbour seen now and then sits in the same slot as last step.
-        found = ((obs.nbr_ids >= 0) & (mem.prev_ids == obs.nbr_ids)).ravel()
-        prev_v = mem.prev_vel
-    elif max(obs.nbr_ids.max(), mem.prev_ids.max()) < 512:
-        # Small id space: scatter last step's velocities into an (agent, id) table, gather.
-        width = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 1
-        rows = np.broadcast_to(np.arange(n)[:, None], mem.prev_ids.shape)
-        ok = mem.prev_ids >= 0
-        table = np.zeros((n, width, 3))
-        seen = np.zeros((n, width), dtype=bool)
-        table[rows[ok], mem.prev_ids[ok]] = mem.prev_vel[ok]
-        seen[rows[ok], mem.prev_ids[ok]] = True
-        cur = np.maximum(obs.nbr_ids, 0)
-        rows_now = np.arange(n)[:, None]
-        found = (seen[rows_now, cur] & (obs.nbr_ids >= 0)).ravel()
-        prev_v = table[rows_now, cur]
-    else:
-        # Match each current neighbour id with the same id in that agent's previous row.
-        big = int(max(obs.nbr_ids.max(), mem.prev_ids.max())) + 2
-        rows = np.arange(n)[:, None]
-        prev_key = np.where(mem.prev_ids >= 0, rows * big + mem.prev_ids, -1).ravel()
-        order = np.argsort(prev_key)
-        sorted_keys = prev_key[order]
-        key = (rows * big + obs.nbr_ids).ravel()
-        pos = np.clip(np.searchsorted(sorted_keys, key), 0, len(sorted_keys) - 1)
-        found = (sorted_keys[pos] == key) & (obs.nbr_ids.ravel() >= 0)
-        prev_v = mem.prev_vel.reshape(-1, 3)[order[pos]].reshape(n, k, 3)
+    found, src = _align(mem.prev_ids, obs.nbr_ids)
+    if not found.any():
+        return np.zeros(len(found), dtype=bool)
+    prev_v = mem.prev_vel.reshape(-1, 3)[src]
     now = obs.nbr_vel
     speed_now, speed_prev = obs.nbr_velocity_geometry[0], forces.norm(prev_v)
     num = forces.norm(now - prev_v)
     den = speed_now + speed_prev
     delta = np.divide(num, den, out=np.zeros_like(num), where=den > 0)  # (4.8)
-    evidence = found.reshape(n, k) & near & (delta > delta_th)
+    evidence = found & near & (delta > delta_th)
     if min_speed > 0:
         evidence &= np.maximum(speed_now, speed_prev) > min_speed
     return np.any(evidence, axis=1)
+
+
+def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: ChangeParams) -> ChangeState:
+    """The change test (controller.change) of every agent's neighbours, aligned with ``obs.nbr_ids``."""
+    found, src = _align(mem.prev_ids, obs.nbr_ids)
+    prev = mem.change
+    if prev is None or prev.g.shape != mem.prev_ids.shape:
+        prev = ChangeState.fresh(np.zeros(mem.prev_ids.shape + (3,)))
+        found = np.zeros_like(found)
+    flat = ChangeState(prev.u.reshape(-1, 3), prev.a_mean.reshape(-1, 3), prev.g.reshape(-1),
+                       prev.age.reshape(-1))
+    dt = 0.0 if mem.t_prev is None else t - mem.t_prev
+    own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
+    u = obs.nbr_vel - own[:, None, :]
+    known = found & obs.nbr_mask
+    if not known.any():
+        return change_step(ChangeState.fresh(u), known, u, dt, params)
+    return change_step(flat[src], known, u, dt, params)
 
 
 class SwarmController:
@@ -245,6 +276,7 @@ class SwarmController:
                           np.where(any_seen[:, None], seen_p.mask, last_p.mask))
         t_last = np.where(any_seen, t, mem.t_last_detection)
 
+        change = _change_update(obs, mem, t, esc.change) if esc.change is not None else None
         mode = mem.mode.copy()
         start = mem.t_passive_start.copy()
         by_msg = np.zeros(self.n, dtype=bool)
@@ -281,11 +313,15 @@ class SwarmController:
             was_passive = mem.mode == PASSIVE
             assign(was_passive & (t - mem.t_passive_start < esc.t_esc), PASSIVE)
             assign(was_passive, NORMAL)
+            near_nb = obs.nbr_mask & (obs.nbr_geometry[0] < self.params.r_b)
             if esc.passive_trigger is PassiveTrigger.LED_CODE:
                 evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
-            else:
-                near_nb = obs.nbr_mask & (obs.nbr_geometry[0] < self.params.r_b)
+            elif esc.passive_trigger is PassiveTrigger.VELOCITY:
                 evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
+            else:
+                evidence = np.zeros(self.n, dtype=bool)
+            if change is not None:  # beyond the thesis: besides the trigger (ChangeParams)
+                evidence |= np.any(near_nb & (change.g > esc.change.threshold), axis=1)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
             assign(np.ones(self.n, dtype=bool), NORMAL)
@@ -293,7 +329,7 @@ class SwarmController:
         self.memory = SwarmMemory(mode=mode, t_passive_start=start, t_last_detection=t_last,
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
-                                  t_prev=mem.t_prev)
+                                  t_prev=mem.t_prev, change=change)
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
     def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded) -> dict[str, Vec]:
@@ -347,6 +383,8 @@ class SwarmController:
             f_f = np.where((mode == PASSIVE)[:, None], f_f, 0.0)
         terms = {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
                  "escape": f_e, "following": f_f}
+        if obs.migration is not None:
+            terms["migration"] = obs.migration
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)
             b = p.braking
             closing = np.einsum("nki,nki->nk", obs.velocity[:, None, :] - obs.nbr_vel, unit)
@@ -368,6 +406,9 @@ class SwarmController:
             predators = self._transition(obs, t)
         else:
             predators = Padded.empty(self.n)
+            esc = self.params.escape
+            if esc is not None and esc.change is not None:
+                self.memory.change = _change_update(obs, self.memory, t, esc.change)
             self.memory.prev_ids = obs.nbr_ids.copy()
             self.memory.prev_vel = obs.nbr_vel.copy()
         mode = self.memory.mode

@@ -89,8 +89,8 @@ class SimResult:
 
 
 def make_predator_policy(sc: SimScenario, seed: int, physics_dt: float) -> PredatorPolicy:
-    b = sc.spec.predator.behaviour
-    t0 = sc.spec.predator.start_time
+    b = sc.predator.behaviour
+    t0 = sc.predator.start_time
     policy: PredatorPolicy
     if b.centre:
         policy = ToCentre(speed=b.centre.speed, t_start=t0)
@@ -103,8 +103,8 @@ def make_predator_policy(sc: SimScenario, seed: int, physics_dt: float) -> Preda
         policy = HumanChase(speed=b.chase.speed, chase_time=b.chase.chase_time,
                             pause_time=b.chase.pause_time, t_start=t0, seed=seed,
                             keep_distance=b.chase.keep_distance)
-    if sc.spec.predator.stop_time is not None:
-        policy = StopAfter(policy, sc.spec.predator.stop_time)
+    if sc.predator.stop_time is not None:
+        policy = StopAfter(policy, sc.predator.stop_time)
     return policy
 
 
@@ -122,6 +122,32 @@ def make_world(sc: SimScenario) -> Obstacles:
     return Obstacles()
 
 
+class Route:
+    """The swarm's route (``sim.scenario.RouteSpec``): the virtual leader's velocity at time ``t``
+    and the Migration term it gives every MAV."""
+
+    def __init__(self, points: Vec, speed: float, gain: float, start_time: float) -> None:
+        self.points = np.asarray(points, float).reshape(-1, 3)
+        legs = np.diff(self.points, axis=0)
+        self.length = np.linalg.norm(legs, axis=1)
+        self.direction = legs / self.length[:, None]
+        self.ends = np.cumsum(self.length)  # m along the route where each leg ends
+        self.speed, self.gain, self.start_time = float(speed), float(gain), float(start_time)
+
+    def leader_velocity(self, t: float) -> Vec:
+        """The leader's velocity ``(3,)``: along the current leg, zero before the start and at the end."""
+        s = self.speed * (t - self.start_time)
+        if s < 0 or s >= self.ends[-1]:
+            return np.zeros(3)
+        return self.speed * self.direction[int(np.searchsorted(self.ends, s, side="right"))]
+
+    def migration(self, t: float, velocity: Vec) -> Vec | None:
+        """``F_M = gain (v_L - v)`` for the MAVs' velocities ``(N,3)``; None before the start."""
+        if t < self.start_time:
+            return None
+        return self.gain * (self.leader_velocity(t) - velocity)
+
+
 class StatesSharing:
     """States sharing (section 3.1): each MAV broadcasts its GPS position and velocity; the
     predator's state is shared to the MAVs that see it (all, or one)."""
@@ -135,7 +161,10 @@ class StatesSharing:
         self.lag = channel.lag_steps(control_dt)
         self.history: list[tuple[Vec, Vec]] = []  # broadcast (position, velocity) per step
         self.seers = np.zeros(n, dtype=bool)
-        self.seers[: n if sc.spec.predator.seen_by == "all" else 1] = True
+        if sc.predator.seen_by == "all":
+            self.seers[:] = True
+        else:
+            self.seers[sc.predator.seer] = True
         self.r_sense = sc.params.r_b * 1.2
         self.k = min(sc.spec.max_neighbours, n - 1)
         self._slot_ids: NDArray[np.int64] | None = None  # fixed neighbour slots of small swarms
@@ -149,7 +178,7 @@ class StatesSharing:
         n = len(state.mavs.p)
         spec = self.sc.spec
         predator_as_obstacle = not self.sc.params.has_escape  # Boids alone see it as an obstacle
-        r_pred = spec.predator.limits.radius
+        r_pred = self.sc.predator.limits.radius
         if spec.obstacle_sensing == "ideal" and self.clustering is None:
             pts, mask = wl.nearest_points_many(state.mavs.p, state.obstacles, spec.lidar_range)
             if predator_as_obstacle:
@@ -202,7 +231,8 @@ class StatesSharing:
         reported = self._reported(t, state, dist, idx_safe, valid)
         return SwarmObservation(position=gps, velocity=state.mavs.v, nbr_ids=ids, nbr_rel=rel,
                                 nbr_vel=nv, nbr_active_code=np.zeros(ids.shape, bool), predators=predators,
-                                obstacles=self._obstacles(state), reported=reported)
+                                obstacles=self._obstacles(state), reported=reported,
+                                velocity_ref=None if self.trackers is not None else sent_v)
 
     def _shared_predator(self, state: WorldState, own: Vec) -> Padded:
         """The predator's shared (GPS) position, relative to ``own`` ``(N,3)``, for the MAVs
@@ -212,7 +242,7 @@ class StatesSharing:
         if not self.sc.params.has_escape:
             return Padded(np.zeros((n, 0, 3)), np.zeros((n, 0), bool))
         pred_rel = state.predator.p[0] + self.rng.normal(0.0, spec.gps_noise, 3) - own
-        in_range = np.einsum("ni,ni->n", pred_rel, pred_rel) < spec.predator.detection_range**2
+        in_range = np.einsum("ni,ni->n", pred_rel, pred_rel) < self.sc.predator.detection_range**2
         sees = self.seers & state.flying & in_range
         return Padded(pred_rel[:, None, :], sees[:, None])
 
@@ -283,7 +313,7 @@ class Simulation:
         self.obstacles = make_world(sc)
         n = spec.swarm.count
         self.state = WorldState(
-            t=0.0, vehicles=PointMasses.at_rest(np.vstack([sc.initial_positions(), spec.predator.start])),
+            t=0.0, vehicles=PointMasses.at_rest(np.vstack([sc.initial_positions(), sc.predator.start])),
             flying=np.ones(n, dtype=bool), obstacles=self.obstacles)
         self.alive = np.ones(n, dtype=bool)
         self.failures = {f.mav: f.time for f in spec.faults.failures}
@@ -301,15 +331,17 @@ class Simulation:
             sensing = kind(sc, self.channel, np.random.default_rng(self.seed + 2), self.control_dt)
         self.sensing = sensing
         self.cnn = None
-        if spec.predator.sensing == "cnn" and sc.params.has_escape:
+        if sc.predator.sensing == "cnn" and sc.params.has_escape:
             from sim.sensing_cnn import CnnPredatorSensing
 
             self.cnn = CnnPredatorSensing(seed=self.seed)
         self._record = getattr(sensing, "record", None)  # sensing that renders needs the motion
         self.controller = SwarmController(n, sc.params, spec.communication)
+        r = spec.route
+        self.route = Route(r.points, r.speed, r.gain, r.start_time) if r is not None else None
         self.policy = make_predator_policy(sc, self.seed, self.physics_dt)
         self.mav_limits = spec.swarm.limits.build()
-        self.pred_limits = spec.predator.limits.build()
+        self.pred_limits = sc.predator.limits.build()
         rows = RowLimits.stack((self.mav_limits, n), (self.pred_limits, 1))
         k_p = rows.k_p.copy()
         k_p[-1] = 0.0  # the predator tracks a velocity, not a position
@@ -326,6 +358,8 @@ class Simulation:
             s = self.state
             obs = replace(obs, predators=self.cnn.perceive(s.mavs.p, self.sensing.seers & s.flying,
                                                            s.predator.p[0], s.predator.v[0], s.obstacles))
+        if self.route is not None:
+            obs = replace(obs, migration=self.route.migration(t, obs.velocity))
         decision = self.controller.step(obs, t, escape_enabled=t >= self.sc.spec.escape_after)
         if isinstance(self.sensing, StatesSharing):
             self.sensing.last_decision = decision

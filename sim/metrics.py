@@ -3,7 +3,9 @@
 t_s: the predator first within d_E1 of any MAV; t_d: its first detection by any MAV
 (first Active mode; for Boids alone, the first time it enters the obstacle force's
 range, as the thesis counts a detection as a static obstacle); t_e: all MAVs
-escaping (Active or Passive); t_r = t_e - t_d (Boids alone: t_d - t_s).
+escaping (Active or Passive); t_r = t_e - t_d (Boids alone: t_d - t_s);
+false_escapes: MAVs that left Normal mode before any MAV turned Active (every one that left
+it, in a run where none did: a scenario without predator).
 """
 
 from __future__ import annotations
@@ -40,10 +42,10 @@ def compute(result: SimResult) -> dict:
     log = result.log
     t = log.t
     r_mav = sc.spec.swarm.limits.radius
-    r_pred = sc.spec.predator.limits.radius
+    r_pred = sc.predator.limits.radius
     flying = log.flying
     d_pred = np.linalg.norm(log.position - log.predator[:, None, :], axis=2)  # (T,N)
-    d_pred_f = np.where(flying, d_pred, np.inf)
+    d_pred_f = np.where(flying & sc.has_predator, d_pred, np.inf)  # no predator: never near
     d_e1 = p.escape.d_e1 if p.escape is not None else 10.0
     t_s = _first(t, (d_pred_f < d_e1).any(axis=1))
     if p.has_escape:
@@ -51,11 +53,16 @@ def compute(result: SimResult) -> dict:
         escaping = (log.mode != NORMAL) | ~flying
         t_e = _first(t, escaping.all(axis=1) & flying.any(axis=1))
         t_r = t_e - t_d if t_e is not None and t_d is not None else None
+        # MAVs that left Normal mode before any MAV saw the predator: escapes read where
+        # there was none (all of them when no MAV ever turned Active)
+        before = t < t_d if t_d is not None else np.ones(len(t), dtype=bool)
+        false_escapes = int(np.any((log.mode != NORMAL) & before[:, None], axis=0).sum())
     else:
         reach = (p.obstacle.d_o_max + p.obstacle.r_o) if p.obstacle is not None else d_e1
         t_d = _first(t, (d_pred_f - r_pred < reach).any(axis=1))
         t_e = None
         t_r = t_d - t_s if t_d is not None and t_s is not None else None
+        false_escapes = 0
     n = log.position.shape[1]
     min_agents, mav_mav = np.inf, 0
     if n > 1:
@@ -79,6 +86,8 @@ def compute(result: SimResult) -> dict:
     groups = [connected_groups(log.position[k][flying[k]], p.r_b) for k in range(0, len(t), 10)]
     duration = float(t[-1]) if len(t) else 0.0
 
+    nearest_pred = np.min(d_pred_f, axis=1) if d_pred_f.size else np.zeros(0)
+
     def num(x: float) -> float | None:
         return None if x is None or not np.isfinite(x) else float(x)
 
@@ -89,11 +98,13 @@ def compute(result: SimResult) -> dict:
         "scenario": sc.name, "seed": result.seed, "table": sc.spec.table,
         "t_s": ms(t_s), "t_d": ms(t_d), "t_e": ms(t_e), "t_r": ms(t_r),
         "min_dist_predator": num(d_pred_f.min()),
-        "mean_dist_predator": num(np.mean(np.min(d_pred_f, axis=1)[np.isfinite(np.min(d_pred_f, axis=1))])),
+        "mean_dist_predator": num(np.mean(nearest_pred[np.isfinite(nearest_pred)])
+                                  if np.isfinite(nearest_pred).any() else None),
         "min_dist_agents": num(min_agents),
         "min_dist_obstacles": num(d_obst.min()),
         "collisions": {"mav_mav": mav_mav, "mav_predator": int(caught.sum()), "mav_obstacle": mav_obstacle},
         "escaped": bool(not caught.any()),
+        "false_escapes": false_escapes,
         "order_mean": float(order.mean()) if len(order) else None,
         "groups_max": int(max(groups)) if groups else 0,
         "failed_mavs": int((~flying[-1]).sum()) if len(t) else 0,

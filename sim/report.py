@@ -69,7 +69,6 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sim import world as wl
 
     log = result.log
     t = log.t
@@ -85,25 +84,31 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     for i in range(log.position.shape[1]):
         ax.plot(log.position[:, i, 0], log.position[:, i, 1], lw=1)
         ax.plot(*log.position[0, i, :2], "k.", ms=4)
-    ax.plot(log.predator[:, 0], log.predator[:, 1], "r--", lw=1.5, label="predator")
+    has_predator = result.scenario.has_predator
+    if has_predator:
+        ax.plot(log.predator[:, 0], log.predator[:, 1], "r--", lw=1.5, label="predator")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"{name}: paths (top view)")
-    ax.legend(loc="best")
+    if has_predator:
+        ax.legend(loc="best")
     ax = axes[1]
     for k, lab in enumerate("xyz"):
         ax.plot(t, log.position[:, :, k], lw=0.8, color=f"C{k}", alpha=0.7)
         ax.plot([], [], color=f"C{k}", label=f"MAVs {lab}")
-        ax.plot(t, log.predator[:, k], "--", color=f"C{k}", lw=1.5)
+        if has_predator:
+            ax.plot(t, log.predator[:, k], "--", color=f"C{k}", lw=1.5)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("position [m] (dashed: predator)")
+    ax.set_ylabel("position [m] (dashed: predator)" if has_predator else "position [m]")
     ax.legend()
     fig.tight_layout()
     files.append(out / "positions.png")
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)
 
+    if not has_predator:  # no distance to a predator to plot
+        return _agent_plots(result, log, t, name, out, files, plt)
     d = np.linalg.norm(log.position - log.predator[:, None, :], axis=2)
     d = np.where(log.flying, d, np.nan)
     fig, ax = plt.subplots(figsize=(10, 4.5))
@@ -120,6 +125,12 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     ax.set_ylim(0, min(60, np.nanmax(d) * 1.05 if np.isfinite(np.nanmax(d)) else 60))
     ax.legend(ncol=4, fontsize=8)
     _finish(fig, ax, f"{name}: distance of each MAV to the predator", out / "predator_distance.png", files)
+    return _agent_plots(result, log, t, name, out, files, plt)
+
+
+def _agent_plots(result: SimResult, log, t, name: str, out: Path, files: list[Path], plt) -> list[Path]:
+    """The distances between MAVs and to obstacles."""
+    from sim import world as wl
 
     n = log.position.shape[1]
     if n > 1:
@@ -136,7 +147,7 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
         _finish(fig, ax, f"{name}: distances between MAVs", out / "agent_distance.png", files)
 
     if len(result.obstacles.cylinders) or len(result.obstacles.boxes):
-        do = wl.surface_distance(log.position.reshape(-1, 3), result.obstacles).reshape(d.shape)
+        do = wl.surface_distance(log.position.reshape(-1, 3), result.obstacles).reshape(log.flying.shape)
         fig, ax = plt.subplots(figsize=(10, 4.5))
         ax.plot(t, np.where(log.flying, do, np.nan), lw=0.8, alpha=0.6)
         ax.plot(t, np.nanmin(np.where(log.flying, do, np.nan), axis=1), "k", lw=2, label="min")

@@ -90,10 +90,31 @@ class PredatorSpec(Strict):
     behaviour: BehaviourSpec
     limits: LimitsSpec = LimitsSpec(v_max=6.0, a_max=4.0, radius=0.5)
     seen_by: Literal["all", "one"] = "all"
+    seer: int = Field(0, ge=0)  # the MAV that sees it when seen_by is "one"
     # UVDAR sensing: the predator by its own UVDAR code, or by states sharing (thesis A.1, A.2);
     # cnn (any sensing): by the CNN detector on rendered RGB frames (sim.sensing_cnn)
     sensing: Literal["uvdar", "states", "cnn"] = "uvdar"
     detection_range: PositiveFloat = 100.0  # m, states sharing of its position
+
+
+class RouteSpec(Strict):
+    """Beyond the thesis: a route for the swarm, Reynolds' migratory urge. A virtual leader flies
+    ``points`` in order at ``speed`` from ``start_time`` and hovers at the last; every MAV adds
+    the Migration term ``F_M = gain (v_L - v)`` (v_L the leader's velocity, v its own) to its
+    Total force in every mode (``sim.engine.Route``). The whole swarm shares the plan and the
+    clock, so a turn of the route is a manoeuvre of all its members at once."""
+
+    points: list[Vec3] = Field(min_length=2)
+    speed: PositiveFloat = 2.0  # m/s
+    gain: PositiveFloat = 1.0  # 1/s
+    start_time: NonNegativeFloat = 5.0  # s; no Migration term before it
+
+    @model_validator(mode="after")
+    def _legs(self) -> RouteSpec:
+        pts = np.asarray(self.points, float)
+        if np.any(np.linalg.norm(np.diff(pts, axis=0), axis=1) <= 0):
+            raise ValueError("route.points: two consecutive points coincide")
+        return self
 
 
 class WorldSpec(Strict):
@@ -168,7 +189,8 @@ class SimScenarioSpec(Strict):
     lidar_range: PositiveFloat = 25.0
     cluster_obstacles: bool = False
     swarm: SwarmSpec
-    predator: PredatorSpec
+    predator: PredatorSpec | None = None  # None: no predator (PARKED_PREDATOR stands in)
+    route: RouteSpec | None = None
     world: WorldSpec = WorldSpec()
     comm: CommSpec = CommSpec()
     faults: FaultsSpec = FaultsSpec()
@@ -178,10 +200,18 @@ class SimScenarioSpec(Strict):
     def _rates(self) -> SimScenarioSpec:
         if self.rates.physics < self.rates.control:
             raise ValueError("rates.physics must be at least rates.control")
+        if self.predator is not None and self.predator.seer >= self.swarm.count:
+            raise ValueError(f"predator.seer is MAV {self.predator.seer}, the swarm has {self.swarm.count}")
         for f in self.faults.failures + self.faults.dropouts:
             if f.mav >= self.swarm.count:
                 raise ValueError(f"fault names MAV {f.mav}, the swarm has {self.swarm.count}")
         return self
+
+
+# A scenario without a predator flies with this one: parked 10 km away for good, beyond every
+# sensor's range (states sharing's detection_range, UVDAR's decoding range).
+PARKED_PREDATOR = PredatorSpec(start=(1.0e4, 0.0, 5.0), start_time=1.0e9,
+                               behaviour=BehaviourSpec(centre=CentreSpec()))
 
 
 @dataclass(frozen=True)
@@ -196,6 +226,15 @@ class SimScenario:
     @property
     def name(self) -> str:
         return self.spec.name
+
+    @property
+    def has_predator(self) -> bool:
+        return self.spec.predator is not None
+
+    @property
+    def predator(self) -> PredatorSpec:
+        """The predator's spec; ``PARKED_PREDATOR`` for a scenario without one."""
+        return self.spec.predator if self.spec.predator is not None else PARKED_PREDATOR
 
     def initial_positions(self) -> np.ndarray:
         """``(N,3)`` start positions of the swarm."""

@@ -138,7 +138,7 @@ class UvdarModelSensing(StatesSharing):
         has_escape = self.sc.params.has_escape
         predators = Padded(pred_rel[:, None, :] if has_escape else np.zeros((n, 0, 3)),
                            sees[:, None] if has_escape else np.zeros((n, 0), bool))
-        if self.sc.spec.predator.sensing == "states":
+        if self.sc.predator.sensing == "states":
             predators = self._shared_predator(state, p)
         return SwarmObservation(position=p, velocity=state.mavs.v, nbr_ids=ids, nbr_rel=rel, nbr_vel=vel,
                                 nbr_active_code=active_code, predators=predators,

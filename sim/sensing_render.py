@@ -370,7 +370,7 @@ class UvdarRenderSensing(UvdarModelSensing):
                        for _ in range(n)]
         # The predator as estimated (margin 0): Active mode starts when the estimate is within
         # d_E1 (4.4.1), not a standard deviation before.
-        self.predator_memory = [NeighbourMemory(hold, sc_.spec.predator.limits.v_max, margin=0.0,
+        self.predator_memory = [NeighbourMemory(hold, sc_.predator.limits.v_max, margin=0.0,
                                                 spot_offset=offset) for _ in range(n)]
         self.was_active = np.zeros(n, dtype=bool)
         self.t_rendered = -np.inf
@@ -513,7 +513,7 @@ class UvdarRenderSensing(UvdarModelSensing):
         has_escape = self.sc.params.has_escape
         predators = Padded(pred_rel[:, None, :] if has_escape else np.zeros((n, 0, 3)),
                            (sees & state.flying)[:, None] if has_escape else np.zeros((n, 0), bool))
-        if self.sc.spec.predator.sensing == "states":
+        if self.sc.predator.sensing == "states":
             predators = self._shared_predator(state, state.mavs.p)
         # Messages travel by radio, not by sight: every other MAV is a candidate sender.
         radio = cdist(state.mavs.p, state.mavs.p)

@@ -34,13 +34,18 @@ def random_inputs(rng, k, pos, vel):
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("preset", ["gazebo-6-states", "gazebo-4-uvdar", "matlab-50", "boids-states",
-                                    "obstacles-4-uvdar+slide"])
+                                    "obstacles-4-uvdar+slide", "gazebo-6-states+change",
+                                    "gazebo-4-uvdar+change"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
     params = SwarmParams.preset(name)
-    if slide:  # beyond the thesis: Active agents slide along obstacles with their escape
+    if slide == "slide":  # beyond the thesis: Active agents slide along obstacles with their escape
         params = SwarmParams.from_dict({"obstacle": {"slide_escape": 0.5}}, base=params)
+    if slide == "change":  # beyond the thesis: the change test, alone or besides the LED code
+        change = {"passive_trigger": "change", "change": {}} if name == "gazebo-6-states" else \
+            {"change": {"drift": 0.5, "threshold": 0.3, "smoothing": 1.0}}
+        params = SwarmParams.from_dict({"escape": change}, base=params)
     if seed % 2:  # the hover gate of (4.8) as the built-in states-sharing scenarios use it
         params = SwarmParams.from_dict({"escape": {"delta_min_speed": 0.2}}, base=params) \
             if params.has_escape else params

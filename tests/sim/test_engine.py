@@ -114,6 +114,8 @@ def test_sim_run_writes_metrics_log_and_plots(tmp_path):
         ({"duration": -1}, "'duration'"),
         ({"params": "no-such-preset"}, "no such parameter file"),
         ({"faults": {"failures": [{"mav": 9, "time": 1.0}]}}, "fault names MAV 9"),
+        ({"predator": {"start": [40, 0, 5], "behaviour": {"centre": {}}, "seer": 6}}, "predator.seer"),
+        ({"route": {"points": [[0, 0, 5], [0, 0, 5]]}}, "two consecutive points coincide"),
     ],
 )
 def test_bad_scenarios_exit_2_with_one_line(tmp_path, capsys, change, match):
