@@ -175,7 +175,7 @@ class SimScenarioSpec(Strict):
     tracking: Literal["none", "kalman"] = "none"
     uvdar_noise_scale: PositiveFloat = 1.0  # --sensing model: multiplies the fitted errors
     # --sensing render: s a MAV predicts a neighbour its decoder lost, or one seen as a single
-    # spot (sim.sensing_render.NeighbourMemory); 0: only what the current frames show (thesis)
+    # spot (controller.tracking.NeighbourMemory); 0: only what the current frames show (thesis)
     uvdar_hold: NonNegativeFloat = 1.0
     # --sensing render: a spot's brightness bounds its range (uvdar.pose.Photometry, calibrated
     # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis).

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.swarm import ACTIVE, Padded, SwarmObservation
-from sim.engine import StatesSharing, WorldState
+from sim.sensing import StatesSharing, WorldState
 from synth_data import occlusion
 from uvdar.camera import named_rig
 

@@ -19,12 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
 from controller.swarm import ACTIVE, Padded, SwarmObservation
-from sim.engine import WorldState, make_world
+from controller.tracking import NeighbourMemory, bearing_only
+from sim.sensing import WorldState
 from sim.sensing_model import UvdarModelSensing
+from sim.world import make_world
 from synth_data import scene as sc
 from synth_data.analytic import AnalyticRenderer, SensorParams
 from synth_data.photometry import calibrate_photometry
@@ -35,8 +36,6 @@ from uvdar.pose import Photometry
 
 Vec = NDArray[np.float64]
 FPS = 60.0
-MAX_RANGE_STD = 2.5  # m: a fused estimate with a longer range spread has a bearing only
-CHI2_GATE = {2: 9.21, 3: 11.34}  # 99 % quantiles of chi^2 with 2 and 3 degrees of freedom
 
 
 class History:
@@ -71,237 +70,6 @@ class History:
         out.flags.writeable = False  # shared by all callers of the same times
         self._last = (key, out)
         return out
-
-
-@dataclass
-class _Remembered:
-    x: Vec  # (6,) world position and velocity
-    P: Vec  # (6, 6) their covariance
-    t: float  # s, time of x
-    t_fix: float  # s, last estimate with a range
-    t_seen: float  # s, last estimate of any kind
-    active: bool
-
-
-def _unit(v: Vec) -> Vec:
-    return v / max(float(np.linalg.norm(v)), 1e-9)
-
-
-def _across(rel: Vec) -> Vec:
-    """Projector onto the plane across the ray of ``rel``."""
-    unit = _unit(rel)
-    return np.eye(3) - np.outer(unit, unit)
-
-
-def range_std(rel: Vec, cov: Vec) -> float:
-    """Standard deviation (m) of an estimate's range: of ``cov`` along the bearing of ``rel``."""
-    unit = _unit(rel)
-    return float(np.sqrt(max(unit @ cov @ unit, 0.0)))
-
-
-def bearing_only(rel: Vec, cov: Vec) -> bool:
-    """Whether an estimate has a bearing only: its range spread is ``MAX_RANGE_STD`` or more (a
-    single spot at the decoder's default range)."""
-    return range_std(rel, cov) >= MAX_RANGE_STD
-
-
-def _constant_velocity(dt: float, accel_std: float) -> tuple[Vec, Vec]:
-    """Transition F and process noise Q over ``dt`` of a constant-velocity model driven by white
-    acceleration of spectral density ``accel_std``^2 (the continuous white-noise model)."""
-    eye = np.eye(3)
-    f = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])
-    q = accel_std**2 * np.block([[dt**3 / 3 * eye, dt**2 / 2 * eye], [dt**2 / 2 * eye, dt * eye]])
-    return f, q
-
-
-class NeighbourMemory:
-    """What one MAV keeps of the vehicles it sees between frames (beyond the thesis, whose
-    controller sees only what the current frames show).
-
-    Each remembered vehicle is a constant-velocity Kalman filter on its world position and
-    velocity (white acceleration of ``accel_std`` m/s^2). A vehicle decoded with a range (the
-    spread of two or more spots) updates it with the decoded position and its covariance; the
-    first such estimate starts the filter (velocity 0 +- ``speed_std`` m/s). An estimate without
-    a range (a single spot: the decoder's default range) is a bearing: it corrects the filter's
-    position and velocity across the line of sight only (a consider update: the range and the
-    closing speed are the filter's own), with the decoder's angular spread taken at the filter's
-    range plus ``spot_offset`` (the spot is one LED, not the centre), so a vehicle closing
-    head-on in the rig's blind cones, seen as one spot until the MAVs meet, keeps closing at the
-    velocity estimated before. A vehicle the decoder lost
-    (blind seam, a hub in the way, the dark frames of a code switch) is predicted on for
-    ``hold`` seconds; a vehicle first seen with the shared active-mode code is the remembered
-    neighbour that fits it best within the filters' 99 % gates, if any. Bearing-only sightings
-    keep a vehicle for at most ``keep`` seconds after its last range. Velocities stay within
-    ``v_max``, the vehicles' top speed. A spot's brightness bounds the range from above
-    (``uvdar.pose.Photometry``): a vehicle seen as one spot only starts at its bound (range
-    standard deviation half of it), and a filter beyond the bound is projected back onto it
-    (estimate projection for an inequality constraint). Positions handed to the controller
-    lie ``margin`` standard deviations of the range nearer than the estimate (at least
-    ``floor`` m away): when the range is uncertain, the neighbour is taken as the near end of
-    it. ``hold`` 0: no memory.
-    """
-
-    def __init__(self, hold: float, v_max: float = np.inf, accel_std: float = 2.0, speed_std: float = 2.0,
-                 keep: float = 5.0, margin: float = 1.0, floor: float = 1.5,
-                 spot_offset: float = 0.0) -> None:
-        self.hold, self.v_max, self.accel_std = hold, v_max, accel_std
-        self.speed_std, self.keep, self.margin, self.floor = speed_std, keep, margin, floor
-        self.spot_offset = spot_offset
-        self.known: dict[int, _Remembered] = {}
-
-    def forget(self, t: float) -> None:
-        """Drop the vehicles not seen for ``hold`` s or not ranged for ``keep`` s, and predict the
-        others to ``t``."""
-        self.known = {k: m for k, m in self.known.items()
-                      if t - m.t_seen <= self.hold and t - m.t_fix <= self.keep}
-        for m in self.known.values():
-            self._predict(m, t)
-
-    def _predict(self, m: _Remembered, t: float) -> None:
-        if t > m.t:
-            f, q = _constant_velocity(t - m.t, self.accel_std)
-            m.x, m.P, m.t = f @ m.x, f @ m.P @ f.T + q, t  # KF time update
-
-    def predicted(self, key: int, t: float, own: Vec) -> Vec:
-        """Relative position of ``key`` at ``t`` from ``own`` (world), the filter's estimate."""
-        m = self.known[key]
-        self._predict(m, t)
-        return m.x[:3] - own
-
-    def cautious(self, key: int, own: Vec) -> Vec:
-        """Relative position handed to the controller: ``margin`` range standard deviations
-        nearer than the estimate along its bearing, at least ``floor`` m (never farther than
-        the estimate)."""
-        m = self.known[key]
-        rel = m.x[:3] - own
-        r = float(np.linalg.norm(rel))
-        return _unit(rel) * min(r, max(self.floor, r - self.margin * range_std(rel, m.P[:3, :3])))
-
-    def at_bound(self, rel: Vec, cov: Vec, range_max: float) -> tuple[Vec, Vec]:
-        """A bearing ``rel`` (covariance ``cov``) placed at the range bound ``range_max``: its
-        position there, and a covariance of standard deviation ``range_max``/2 along the ray and
-        the bearing's spread across it at that range, plus ``spot_offset``."""
-        unit = _unit(rel)
-        across = _across(rel)
-        scale = range_max / max(float(np.linalg.norm(rel)), 1e-9)
-        along = (range_max / 2) ** 2 * np.outer(unit, unit)
-        return unit * range_max, scale**2 * across @ cov @ across + self.spot_offset**2 * across + along
-
-    def _start(self, position: Vec, cov: Vec) -> tuple[Vec, Vec]:
-        """State and covariance of a filter started at ``position`` (covariance ``cov``), at rest
-        +- ``speed_std`` m/s."""
-        p = np.zeros((6, 6))
-        p[:3, :3], p[3:, 3:] = cov, self.speed_std**2 * np.eye(3)
-        return np.concatenate([position, np.zeros(3)]), p
-
-    @staticmethod
-    def _behind(m: _Remembered, own: Vec, rel: Vec) -> bool:
-        """Whether the bearing of ``rel`` points away from ``m`` (the ray, not the line)."""
-        return bool(rel @ (m.x[:3] - own) <= 0.0)
-
-    def _measurement(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec,
-                     bearing: bool) -> tuple[Vec, Vec, Vec]:
-        """Innovation ``y``, its model ``H`` and noise ``R`` of an estimate against ``m``: the
-        position (3 rows), or for a bearing the residual across the ray (2 rows, in a basis
-        orthogonal to it: the distance along the ray is unobserved). A bearing's spread across
-        the ray is the decoder's angular spread taken at the filter's range, not at the
-        decoder's default range, plus ``spot_offset`` (the spot is an LED, not the vehicle's
-        centre): trusted at the wrong range, bearings taken over the observer's own motion
-        triangulate a range the spot never gave."""
-        if bearing:
-            e = np.linalg.svd(_across(rel))[0][:, :2]
-            h = np.zeros((2, 6))
-            h[:, :3] = e.T
-            scale = float(np.linalg.norm(m.x[:3] - own)) / max(float(np.linalg.norm(rel)), 1e-9)
-            noise = scale**2 * e.T @ cov @ e + self.spot_offset**2 * np.eye(2)
-            return -e.T @ (m.x[:3] - own), h, noise
-        return own + rel - m.x[:3], np.hstack([np.eye(3), np.zeros((3, 3))]), cov
-
-    def _distance(self, m: _Remembered, own: Vec, rel: Vec, cov: Vec, bearing: bool) -> float:
-        """Mahalanobis distance squared of an estimate from ``m``, over its gate (1: on it);
-        infinite for a bearing pointing away from ``m``."""
-        if bearing and self._behind(m, own, rel):
-            return np.inf
-        y, h, noise = self._measurement(m, own, rel, cov, bearing)
-        d2 = float(y @ np.linalg.solve(h @ m.P @ h.T + noise, y))
-        return d2 / CHI2_GATE[len(y)]
-
-    def associate(self, t: float, own: Vec, sightings: list[tuple[Vec, Vec]],
-                  exclude: set[int]) -> list[int | None]:
-        """The remembered vehicle (or None) of each unnamed sighting (relative position,
-        covariance): the assignment of least total Mahalanobis distance within the gates (a
-        vehicle first seen with the shared active-mode code), among the vehicles not in
-        ``exclude``."""
-        keys = [k for k in self.known if k not in exclude]
-        if not keys or not sightings:
-            return [None] * len(sightings)
-        for k in keys:
-            self._predict(self.known[k], t)
-        bearing = [bearing_only(rel, cov) for rel, cov in sightings]
-        cost = np.array([[self._distance(self.known[k], own, rel, cov, b) for k in keys]
-                         for (rel, cov), b in zip(sightings, bearing)])
-        rows, cols = linear_sum_assignment(np.minimum(cost, 1e6))
-        out: list[int | None] = [None] * len(sightings)
-        for r, c in zip(rows, cols):
-            if cost[r, c] <= 1.0:
-                out[r] = keys[c]
-        return out
-
-    def observe(self, key: int, t: float, own: Vec, rel: Vec, cov: Vec, active: bool,
-                range_max: float = np.inf) -> Vec | None:
-        """Fuse an estimate (relative position ``rel``, covariance ``cov``, range at most
-        ``range_max``) of vehicle ``key``; returns its relative position for the controller, or
-        None for a bearing-only estimate of a vehicle not remembered and without a bound (its
-        range is unknown). A range outside the gate of a vehicle ranged within ``hold`` s counts
-        as a bearing only (a wrong pairing of spots); one of a vehicle ranged longer ago restarts
-        its filter. A bearing pointing away from the prediction (the vehicle passed the
-        observer) restarts it ``floor`` m along the ray."""
-        bearing = bearing_only(rel, cov)
-        m = self.known.get(key)
-        if m is not None:
-            self._predict(m, t)
-            if not bearing and self._distance(m, own, rel, cov, bearing) > 1.0:
-                if t - m.t_fix > self.hold:
-                    m = None
-                else:
-                    bearing = True
-            if bearing and m is not None and self._behind(m, own, rel):
-                # Seen on the other side of the prediction: the vehicle passed by (or through)
-                # the predicted point; it starts again at the near end of the ray, ``floor``.
-                m.x, m.P = self._start(own + self.floor * _unit(rel), cov)
-                m.t_seen, m.active = t, active
-                return self.cautious(key, own)
-        if m is None:
-            if bearing:
-                if not np.isfinite(range_max):
-                    return None
-                rel, cov = self.at_bound(rel, cov, range_max)
-            self.known[key] = _Remembered(*self._start(own + rel, cov), t, t, t, active)
-            return self.cautious(key, own)
-        y, h, noise = self._measurement(m, own, rel, cov, bearing)
-        s = h @ m.P @ h.T + noise
-        gain = np.linalg.solve(s, h @ m.P).T  # K = P H^T S^-1 (S symmetric)
-        if bearing:
-            # Range is unobservable from bearings while observer and vehicle move at constant
-            # velocity (bearing-only tracking needs an observer manoeuvre): the optimal gain would
-            # still move the range along its correlations, and it pulls it in. The update corrects
-            # position and velocity across the ray only (a consider, or Schmidt, update).
-            across = _across(rel)
-            gain = np.vstack([across @ gain[:3], across @ gain[3:]])
-        m.x = m.x + gain @ y  # KF measurement update
-        i_kh = np.eye(6) - gain @ h
-        m.P = i_kh @ m.P @ i_kh.T + gain @ noise @ gain.T  # Joseph form: right for any gain
-        m.P = (m.P + m.P.T) / 2
-        speed = float(np.linalg.norm(m.x[3:]))
-        if speed > self.v_max:  # a vehicle no faster than its top speed (state constraint)
-            m.x[3:] *= self.v_max / speed
-        reach = m.x[:3] - own
-        if np.linalg.norm(reach) > range_max:  # no farther than the brightness allows
-            m.x[:3] = own + _unit(reach) * range_max
-        m.t_seen, m.active = t, active
-        if not bearing:
-            m.t_fix = t
-        return self.cautious(key, own)
 
 
 @functools.lru_cache(maxsize=4)

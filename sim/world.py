@@ -4,11 +4,15 @@ the RPLIDAR A3 and an ideal nearest-point sensor. World frame, metres."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from synth_data.scene import Obstacles
+
+if TYPE_CHECKING:
+    from sim.scenario import SimScenario
 
 Vec = NDArray[np.float64]
 
@@ -154,3 +158,18 @@ def surface_distance(points: Vec, obstacles: Obstacles) -> Vec:
         q = np.maximum(box[None, :, :3] - pts, 0) + np.maximum(pts - box[None, :, 3:], 0)
         best = np.minimum(best, np.linalg.norm(q, axis=2).min(axis=1))
     return best
+
+
+def make_world(sc: SimScenario) -> Obstacles:
+    """The obstacles of a scenario's world (``world:`` in the scenario file)."""
+    w = sc.spec.world
+    rng = np.random.default_rng(w.seed)
+    centre = np.asarray(sc.spec.swarm.centre)
+    extent = float(np.max(np.linalg.norm(sc.initial_positions()[:, :2] - centre[:2], axis=1)))
+    if w.type == "forest":  # no tree where the swarm starts
+        return forest(rng, density=w.density, clear=(centre[0], centre[1], extent + 6.0))
+    if w.type == "house":
+        return house_with_car(w.offset)
+    if w.type == "random":
+        return random_world(rng)
+    return Obstacles()

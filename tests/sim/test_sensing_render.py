@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import yaml
 
+from controller.tracking import MAX_RANGE_STD, NeighbourMemory, range_std
 from sim.engine import Simulation
 from sim.metrics import compute
 from sim.scenario import BUILTIN_DIR, parse
-from sim.sensing_render import MAX_RANGE_STD, History, NeighbourMemory, range_std
+from sim.sensing_render import History
 
 OWN = np.zeros(3)
 
