@@ -35,7 +35,7 @@ from sim.metrics import compute
 from sim.scenario import BUILTIN_DIR, parse
 
 STATES_CHANGE = {"passive_trigger": "change", "change": {}}
-UVDAR_CHANGE = {"drift": 0.7, "threshold": 0.5, "memory": 0.5, "smoothing": 1.0}
+UVDAR_CHANGE = {"drift": 0.7, "threshold": 0.5, "memory": 0.5, "smoothing": 1.0}  # four-uvdar-route-nocomm
 SENSINGS = {  # sensing -> (route scenario, escape table, sensing override)
     "states": ("six-states-route-nocomm", "six-states-one-nocomm", None),
     "model": ("four-uvdar-route-nocomm", "four-uvdar-one-nocomm", "model"),

@@ -26,7 +26,9 @@ so the runs land in ``--work`` and an interrupted study resumes.
   single spots (``uvdar_photometry``), and predator detection by the CNN against the
   predator's UVDAR code.
 
-Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR]``
+Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR] [--no-render]``
+(``--no-render`` keeps the render-sensing sections of an existing ``--out``: the runs that
+take most of the study's time.)
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ COMPARISONS = {  # question -> (metric, [(A, B), ...]) compared as tables
     "all see vs one sees (t_r)": ("t_r", [("5.1", "5.3"), ("5.2", "5.4"), ("5.5", "5.7"), ("5.6", "5.8")]),
 }
 RENDER_TABLES = ("5.5", "5.6", "5.7", "5.8", "A.1", "A.2")  # run again with render sensing
+RENDER_GRIDS = ("sensing_model_vs_render", "render_memory", "render_photometry", "predator_cnn_vs_uvdar")
 THESIS_NAMES = ("t_s", "t_d", "t_e", "t_r")
 
 
@@ -210,11 +213,12 @@ def _obstacle_row(scenario: str, name: str, g: pd.DataFrame) -> dict:
     return row
 
 
-def obstacle_study(seeds: list[int], render_seeds: list[int], work: Path, workers: int) -> dict:
+def obstacle_study(seeds: list[int], render_seeds: list[int], work: Path, workers: int,
+                   with_render: bool = True) -> dict:
     """Section 5.5's scenarios and their variants over ``seeds`` with the fitted sensor model,
-    the UVDAR ones also over ``render_seeds`` with render sensing."""
+    the UVDAR ones also over ``render_seeds`` with render sensing (unless not ``with_render``)."""
     out = {"seeds": seeds, "render_seeds": render_seeds}
-    for label, render in (("model", False), ("render", True)):
+    for label, render in (("model", False), ("render", True))[: 2 if with_render else 1]:
         variant, todo = {}, []
         for scenario, variants in OBSTACLE_VARIANTS.items():
             if render and "uvdar" not in scenario:
@@ -301,33 +305,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path("runs/study"), help="sweep folders (resumable)")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_study.json"))
-    ap.add_argument("--chapter5-only", action="store_true",
-                    help="re-run only chapter 5 with the sensor model (and its comparisons) and "
-                         "replace those sections of an existing --out, keeping the others")
+    ap.add_argument("--no-render", action="store_true",
+                    help="skip every render-sensing run and keep those sections of an existing --out")
     args = ap.parse_args(argv)
+    kept, kept_beyond, kept_obstacle_render = {}, {}, None
+    if args.no_render and args.out.is_file():
+        import json
+
+        old = json.loads(args.out.read_text())
+        kept = {k: old[k] for k in ("chapter5_render", "chapter5_render_seeds", "chapter5_render_thesis")
+                if k in old}
+        kept_beyond = {k: v for k, v in old.get("beyond", {}).items()
+                       if k.split("_scenario")[0] in RENDER_GRIDS}
+        kept_obstacle_render = old.get("obstacles", {}).get("render")
     n = 5 if args.quick else args.seeds
     seeds = list(range(n))
     start = time.perf_counter()
     ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
     res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
     study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
-    if args.chapter5_only:
-        import json
-
-        old = json.loads(args.out.read_text()) if args.out.is_file() else {}
-        old.pop("machine", None)
-        write_result(args.out, {**old, **study})
-        return 0
-    render_seeds = seeds[:1] if args.quick else seeds
-    ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
-    res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
-    study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
-    study["chapter5_render_seeds"] = render_seeds
-    # The same runs with the thesis' forces and rig: without the scenarios' braking term
-    # (controller.params.BrakingParams) and back camera, both beyond the thesis.
-    ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES_AND_RIG) for t in ch5r]
-    res_t = run_sweep(ch5t, args.work / "chapter5_render_thesis", workers=args.workers)
-    study["chapter5_render_thesis"] = side_by_side(res_t, RENDER_TABLES)
+    if args.no_render:
+        study.update(kept)
+    else:
+        render_seeds = seeds[:1] if args.quick else seeds
+        ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
+        res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
+        study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
+        study["chapter5_render_seeds"] = render_seeds
+        # The same runs with the thesis' forces and rig: without the scenarios' braking term
+        # (controller.params.BrakingParams) and back camera, both beyond the thesis.
+        ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES_AND_RIG) for t in ch5r]
+        res_t = run_sweep(ch5t, args.work / "chapter5_render_thesis", workers=args.workers)
+        study["chapter5_render_thesis"] = side_by_side(res_t, RENDER_TABLES)
     few = seeds[: max(3, n // 2)]
     grids = {
         "comm_loss": ("six-states-one-comm", "comm.loss", [0.0, 0.1, 0.25, 0.5], ("t_r", "t_d")),
@@ -373,6 +382,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     study["beyond"] = {}
     for name, (scenario, key, values, metrics, *extra) in grids.items():
+        if args.no_render and name in RENDER_GRIDS:
+            study["beyond"].update({k: v for k, v in kept_beyond.items() if k.startswith(name)})
+            continue
         run_seeds = few if name == "swarm_size" else seeds
         render = name in ("render_memory", "render_photometry")
         if render or name == "sensing_model_vs_render":  # render sensing: ~30 s a run
@@ -384,7 +396,10 @@ def main(argv: list[str] | None = None) -> int:
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}
     study["obstacles"] = obstacle_study(list(range(5 if args.quick else args.obstacle_seeds)),
-                                        seeds[:1] if args.quick else seeds[:10], args.work, args.workers)
+                                        seeds[:1] if args.quick else seeds[:10], args.work, args.workers,
+                                        with_render=not args.no_render)
+    if args.no_render and kept_obstacle_render is not None:
+        study["obstacles"]["render"] = kept_obstacle_render
     study["wall_s"] = time.perf_counter() - start
     study["quick"] = args.quick
     write_result(args.out, study)

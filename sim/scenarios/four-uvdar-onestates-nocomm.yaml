@@ -38,13 +38,6 @@ predator:
 tracking: kalman
 params_override:
   braking: {}
-  # Beyond the thesis: besides the active-mode LED code, the change test
-  # (controller.params.ChangeParams) on the neighbours' Kalman-filtered UVDAR velocities, with
-  # a smoothing and a drift above their noise: it reads an escape without the code and never
-  # one that is not there (four-uvdar-route-nocomm; benchmarks/discussion.md). `change: null`
-  # reads the code alone (the thesis).
-  escape:
-    change: {drift: 0.7, threshold: 0.5, memory: 0.5, smoothing: 1.0}
 # Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side
 # fisheyes leave a 13 deg wedge ahead and behind where neither images a MAV: a head-on pass
 # inside it met at 0.6 m in render sensing (A.1 seed 5; benchmarks/discussion.md).

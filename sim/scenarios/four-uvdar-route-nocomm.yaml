@@ -25,6 +25,8 @@ tracking: kalman
 uvdar_rig: left-right-back
 params_override:
   braking: {}
-  escape:  # the change test of the UVDAR tables (four-uvdar-all-nocomm), without the LED code
+  # the change test with a 1 s smoothing and a drift above the noise of UVDAR velocities
+  # (docs/controller.md), without the LED code
+  escape:
     passive_trigger: change
     change: {drift: 0.7, threshold: 0.5, memory: 0.5, smoothing: 1.0}
