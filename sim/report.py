@@ -62,6 +62,71 @@ def _finish(fig, ax, title: str, path: Path, files: list[Path], ylabel: str = "d
     files.append(path)
 
 
+MODE_COLOURS = {0: "tab:blue", 1: "tab:red", 2: "tab:orange"}  # Normal, Active, Passive
+
+
+def _positions_plot(result: SimResult, metrics: dict, path: Path, plt) -> Path:
+    """Top view of the paths coloured by escape mode, MAV ids at the start, the predator's path,
+    where each MAV was at the first detection (t_d); beside it, each MAV's mode over time."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    log = result.log
+    t = log.t
+    n = log.position.shape[1]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1.2, 1]})
+    ax = axes[0]
+    for x, y, r, *_ in result.obstacles.cylinders:
+        ax.add_patch(plt.Circle((x, y), r, color="0.6"))
+    for x0, y0, _, x1, y1, _ in result.obstacles.boxes:
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.6"))
+    xy = log.position[:, :, :2]
+    segments = np.stack([xy[:-1], xy[1:]], axis=2).transpose(1, 0, 2, 3).reshape(-1, 2, 2)
+    modes = log.mode[1:].T.reshape(-1)
+    ax.add_collection(LineCollection(segments, colors=[MODE_COLOURS[int(m)] for m in modes], lw=1.2))
+    for i in range(n):
+        ax.plot(*xy[0, i], "k.", ms=4)
+        if n <= 30:
+            ax.annotate(str(i), xy[0, i], fontsize=8, xytext=(3, 3), textcoords="offset points")
+    handles = [Line2D([], [], color=c, label=m) for c, m in zip(MODE_COLOURS.values(),
+                                                               ("Normal", "Active", "Passive"))]
+    t_d = metrics.get("t_d")
+    if result.scenario.has_predator:
+        ax.plot(log.predator[:, 0], log.predator[:, 1], "k--", lw=1.2)
+        ax.plot(*log.predator[-1, :2], "k>", ms=6)
+        handles.append(Line2D([], [], color="k", ls="--", label="predator"))
+        if t_d is not None:
+            k = int(np.searchsorted(t, t_d))
+            ax.plot(xy[k, :, 0], xy[k, :, 1], "o", mfc="none", mec="k", ms=7)
+            ax.plot(*log.predator[k, :2], "kx", ms=8)
+            handles.append(Line2D([], [], marker="o", mfc="none", mec="k", ls="",
+                                  label=f"MAVs and predator (x) at t_d = {t_d:.1f} s"))
+    ax.autoscale()
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{result.scenario.name}: paths by escape mode (top view)")
+    ax.legend(handles=handles, loc="best", fontsize=8)
+    ax = axes[1]
+    from matplotlib.colors import ListedColormap
+
+    ax.imshow(log.mode.T, aspect="auto", interpolation="nearest", origin="lower",
+              cmap=ListedColormap(list(MODE_COLOURS.values())), vmin=-0.5, vmax=2.5,
+              extent=(t[0], t[-1], -0.5, n - 0.5))
+    for key, colour in (("t_s", "tab:green"), ("t_d", "k"), ("t_e", "tab:purple")):
+        if metrics.get(key) is not None:
+            ax.axvline(metrics[key], color=colour, lw=1, label=f"{key} {metrics[key]:.1f} s")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("MAV")
+    ax.set_title("escape mode (blue Normal, red Active, orange Passive)")
+    if any(metrics.get(k) is not None for k in ("t_s", "t_d", "t_e")):
+        ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     """Thesis-style figures: positions, distances to the predator, between MAVs, to obstacles."""
     import matplotlib
@@ -75,37 +140,8 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     files = []
     name = result.scenario.name
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1.2, 1]})
-    ax = axes[0]
-    for x, y, r, *_ in result.obstacles.cylinders:
-        ax.add_patch(plt.Circle((x, y), r, color="0.6"))
-    for x0, y0, _, x1, y1, _ in result.obstacles.boxes:
-        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.6"))
-    for i in range(log.position.shape[1]):
-        ax.plot(log.position[:, i, 0], log.position[:, i, 1], lw=1)
-        ax.plot(*log.position[0, i, :2], "k.", ms=4)
     has_predator = result.scenario.has_predator
-    if has_predator:
-        ax.plot(log.predator[:, 0], log.predator[:, 1], "r--", lw=1.5, label="predator")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(f"{name}: paths (top view)")
-    if has_predator:
-        ax.legend(loc="best")
-    ax = axes[1]
-    for k, lab in enumerate("xyz"):
-        ax.plot(t, log.position[:, :, k], lw=0.8, color=f"C{k}", alpha=0.7)
-        ax.plot([], [], color=f"C{k}", label=f"MAVs {lab}")
-        if has_predator:
-            ax.plot(t, log.predator[:, k], "--", color=f"C{k}", lw=1.5)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("position [m] (dashed: predator)" if has_predator else "position [m]")
-    ax.legend()
-    fig.tight_layout()
-    files.append(out / "positions.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_positions_plot(result, metrics, out / "positions.png", plt))
 
     if not has_predator:  # no distance to a predator to plot
         return _agent_plots(result, log, t, name, out, files, plt)
