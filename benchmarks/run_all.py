@@ -133,6 +133,85 @@ def _obstacle_tables(obst: dict) -> list[str]:
     return lines
 
 
+ESCAPE_TABLES = ("5.1", "5.2", "5.3", "5.4", "5.5", "5.6", "5.7", "5.8", "A.1", "A.2")
+
+
+def _row(figure: str, target: str, measured: str, ok: bool | None, source: str) -> str:
+    status = "–" if ok is None else ("pass" if ok else "**miss**")
+    return f"| {figure} | {target} | {measured} | {status} | {source} |"
+
+
+def headline(out: Path) -> list[str]:
+    """The figures with a target, first: what is met and what is not, each with its script."""
+    rows = []
+    study = _load(out, "bench_study")
+    if study:
+        ch5 = {r["table"]: r for r in study["chapter5"]}
+        for table in ("5.2", "5.4"):
+            r = ch5.get(table)
+            if r:
+                t_r, defined = r["t_r"]["mean"], r["t_r"]["runs_defined"]
+                rows.append(_row(f"t_r without communication, states sharing, Table {table}",
+                                 "<= 0.5 s, every seed",
+                                 f"{_f(t_r)} s, defined in {defined} of {r['runs']} seeds",
+                                 t_r is not None and t_r <= 0.5 and defined == r["runs"], "bench_study"))
+        esc = [ch5[t] for t in ESCAPE_TABLES if t in ch5]
+        contacts = sum(r["collisions"]["mav_predator"] for r in esc)
+        pairs = sum(r["collisions"]["mav_mav"] for r in esc)
+        hit = [r["table"] for r in esc if r["collisions"]["mav_predator"]]
+        rows.append(_row("MAV-predator contacts, escape tables (states, UVDAR model)", "0",
+                         f"{contacts}" + (f" (Table {', '.join(hit)})" if hit else ""), contacts == 0,
+                         "bench_study"))
+        rows.append(_row("MAV-MAV contacts, escape tables (states, UVDAR model)", "0", str(pairs), pairs == 0,
+                         "bench_study"))
+        render = study.get("chapter5_render", [])
+        if render:
+            c = sum(r["collisions"]["mav_predator"] + r["collisions"]["mav_mav"] for r in render)
+            rows.append(_row("contacts, the six 4-MAV UVDAR tables with render sensing", "0", str(c), c == 0,
+                             "bench_study"))
+        closest = min(r["min_dist_predator"]["mean"] for r in esc)
+        worst = min(esc, key=lambda r: r["min_dist_predator"]["mean"])["table"]
+        rows.append(_row("closest approach to the predator, mean of the per-run minima, escape tables",
+                         ">= 4 m in every table", f"{closest:.2f} m (Table {worst})", closest >= 4.0,
+                         "bench_study"))
+    es = _load(out, "bench_escape")
+    if es:
+        shipped = {"states": 0.02, "model": 0.5, "render": 0.5}
+        for r in es["rows"]:
+            if r["test"] == "change" and r["threshold"] == shipped[r["sensing"]]:
+                rows.append(_row(f"false escapes on the route scenarios, {r['sensing']} sensing",
+                                 "0", f"{_f(r['false_escape_rate'], pct=True)} of {r['seeds']} runs' MAVs",
+                                 r["false_escape_rate"] == 0, "bench_escape"))
+    det = _load(out, "bench_detector")
+    if det:
+        rows.append(_row("detector AP50, test split", ">= 0.95", f"{det['test']['coco']['AP50']:.3f}",
+                         det["test"]["coco"]["AP50"] >= 0.95, "bench_detector"))
+        rows.append(_row("detector AP50, held-out families (all box sizes)", ">= 0.9 (boxes >= 16 px)",
+                         f"{det['heldout']['coco']['AP50']:.3f}", det["heldout"]["coco"]["AP50"] >= 0.9,
+                         "bench_detector"))
+        fps = det["frames_per_s_752x480"]
+        rows.append(_row("detector frames/s, 752x480, 2 threads", ">= 50",
+                         f"{fps['onnxruntime']:.0f} (onnxruntime), {fps['pytorch']:.0f} (PyTorch)",
+                         min(fps.values()) >= 50, "bench_detector"))
+    sim = _load(out, "bench_sim")
+    if sim:
+        rtf = sim["matlab_50"]["real_time_factor"]
+        rows.append(_row("`matlab-50` real time factor", ">= 100x", f"{rtf:.0f}x", rtf >= 100, "bench_sim"))
+        for r in sim.get("render_scaling", []):
+            target = {10: 2.0, 30: 1.0, 100: 0.3}.get(r["mavs"])
+            if target is not None:
+                rows.append(_row(f"render sensing, {r['mavs']} MAVs, one core",
+                                 f">= {target:g}x real time where naive OpenCV does 500 frames/s",
+                                 f"{r['real_time_factor']:.2f}x", r["real_time_factor"] >= target,
+                                 "bench_sim"))
+    if not rows:
+        return []
+    return ["## Headline", "",
+            "Each figure with a target, and whether this run meets it; speeds depend on the hour "
+            "of this VM (the sections give ratios against a baseline run in the same process).", "",
+            "| figure | target | measured | status | script |", "|---|---|---|---|---|", *rows, ""]
+
+
 def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> str:
     lines = [
         "# Benchmarks",
@@ -140,6 +219,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         f"Regenerate: `python benchmarks/run_all.py {'--quick ' if quick else ''}--out DIR` "
         f"({'quick: fewer runs' if quick else 'full runs'}); each section names its own script.",
         "",
+        *headline(out),
     ]
     m = None
     for r in runs:

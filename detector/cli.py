@@ -1,19 +1,11 @@
 """The ``uvdar-escape detect`` and ``detector`` commands: the predator detector on
-recordings, and its datasets, training, evaluation and export."""
+recordings, its training, evaluation and export (``detector data``, which renders
+datasets on Dask, is ``sim.cli``'s)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
-
-
-def _detector_data(args: argparse.Namespace) -> int:
-    from sim.datasets import generate_predator_dataset
-
-    out = generate_predator_dataset(args.out, args.split, args.count, args.seed, args.workers, args.scheduler,
-                                    progress=not args.quiet)
-    print(f"wrote {args.count} {args.split} frames into {out} (images/, labels.csv, coco.json)")
-    return 0
 
 
 def _detector_train(args: argparse.Namespace) -> int:
@@ -88,8 +80,9 @@ def _detect(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Add this package's subcommands to the ``uvdar-escape`` parser (``sim.cli``)."""
+def add_commands(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """Add this package's subcommands to the ``uvdar-escape`` parser (``sim.cli``); returns the
+    ``detector`` command's own, to which ``sim.cli`` adds ``data`` (datasets render on Dask)."""
     p = sub.add_parser("detect", help="find the predator in RGB frames (CNN + bounding sphere)",
                        description="Run the predator detector on a video, an image folder or a ROS "
                                    "bag; rows frame,x1,y1,x2,y2,score,x,y,z (box in pixels, position "
@@ -108,17 +101,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                        description="Render detector datasets, train the CNN, evaluate it (COCO AP, "
                                    "range error), export it to ONNX.")
     dsub = p.add_subparsers(dest="detector_command", required=True, metavar="COMMAND")
-    q = dsub.add_parser("data", help="render a dataset split on Dask",
-                        description="Render RGB predator frames with labels "
-                                    "(images/, labels.csv, coco.json).")
-    q.add_argument("--split", choices=["train", "test", "heldout"], default="train")
-    q.add_argument("--count", type=int, required=True, help="number of frames")
-    q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
-    q.add_argument("--seed", type=int, default=None, help="seed (default: the split's)")
-    q.add_argument("--workers", type=int, default=2, help="local cluster workers")
-    q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    q.add_argument("--quiet", action="store_true", help="no progress bar")
-    q.set_defaults(func=_detector_data)
     q = dsub.add_parser("train", help="train the detector from scratch (resumable)",
                         description="Train on a dataset folder; checkpoint.pt and detector.pt in --out.")
     q.add_argument("data", help="dataset folder (from 'detector data')")
@@ -145,3 +127,4 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--weights", default=None, help="weights (.pt); default bundled")
     q.add_argument("--out", required=True, help="output .onnx")
     q.set_defaults(func=_detector_export)
+    return dsub

@@ -38,6 +38,15 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _detector_data(args: argparse.Namespace) -> int:
+    from sim.datasets import generate_predator_dataset
+
+    out = generate_predator_dataset(args.out, args.split, args.count, args.seed, args.workers, args.scheduler,
+                                    progress=not args.quiet)
+    print(f"wrote {args.count} {args.split} frames into {out} (images/, labels.csv, coco.json)")
+    return 0
+
+
 def _sim_run(args: argparse.Namespace) -> int:
     from sim.engine import Simulation
     from sim.metrics import compute
@@ -133,7 +142,18 @@ def build_parser() -> argparse.ArgumentParser:
                           description="List the built-in simulation scenarios.")
     q.set_defaults(func=_sim_list)
 
-    detector_cli.add_commands(sub)
+    dsub = detector_cli.add_commands(sub)
+    q = dsub.add_parser("data", help="render a dataset split on Dask",
+                        description="Render RGB predator frames with labels "
+                                    "(images/, labels.csv, coco.json).")
+    q.add_argument("--split", choices=["train", "test", "heldout"], default="train")
+    q.add_argument("--count", type=int, required=True, help="number of frames")
+    q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
+    q.add_argument("--seed", type=int, default=None, help="seed (default: the split's)")
+    q.add_argument("--workers", type=int, default=2, help="local cluster workers")
+    q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_detector_data)
 
     p = sub.add_parser("demo", help="the main job on its embedded defaults",
                        description="Run the default scenario (four-uvdar-one-nocomm with render "

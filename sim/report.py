@@ -116,6 +116,8 @@ def _positions_plot(result: SimResult, metrics: dict, path: Path, plt) -> Path:
     for key, colour in (("t_s", "tab:green"), ("t_d", "k"), ("t_e", "tab:purple")):
         if metrics.get(key) is not None:
             ax.axvline(metrics[key], color=colour, lw=1, label=f"{key} {metrics[key]:.1f} s")
+    if n <= 30:
+        ax.set_yticks(range(n))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("MAV")
     ax.set_title("escape mode (blue Normal, red Active, orange Passive)")

@@ -1,4 +1,4 @@
-"""The documentation's examples run and print what the pages say: each ```python block
+"""The examples of the README and of docs/ run and print what the pages say: each ```python block
 followed by a ```text block, and each ```bash block of `uvdar-escape` commands followed by
 one (the commands' last lines)."""
 
@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-PAGES = sorted((REPO / "docs").glob("*.md"))
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```\n", re.S | re.M)
 
 

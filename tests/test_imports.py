@@ -64,3 +64,13 @@ def test_the_sensing_interface_imports_nothing_of_the_engine():
     graph = module_graph()
     for name in ("sim.sensing", "sim.sensing_model", "sim.sensing_render", "controller.tracking"):
         assert "sim.engine" not in reachable(graph, name), name
+
+
+def test_the_packages_import_what_the_design_allows():
+    """DESIGN.md: nothing imports sim; controller imports none of the other four; uvdar none
+    of them; synth_data and detector only uvdar."""
+    allowed = {"controller": set(), "uvdar": set(), "synth_data": {"uvdar"}, "detector": {"uvdar"},
+               "sim": set(PACKAGES)}
+    wrong = sorted((m, t) for m, targets in module_graph().items() for t in targets
+                   if t.split(".")[0] != m.split(".")[0] and t.split(".")[0] not in allowed[m.split(".")[0]])
+    assert wrong == []
