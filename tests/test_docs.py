@@ -30,7 +30,8 @@ def examples():
 @pytest.mark.parametrize(("kind", "code", "output"), list(examples()))
 def test_documented_example_prints_what_the_page_says(kind, code, output, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "uvdar").symlink_to(REPO / "uvdar")  # the pages' paths are the repository's
+    for name in ("uvdar", "examples"):  # the pages' paths are the repository's
+        (tmp_path / name).symlink_to(REPO / name)
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         if kind == "python":
