@@ -2,10 +2,11 @@
 
 Closed-loop runs, per sensing and per test, over a sweep of the test's threshold:
 
-- false escapes: on the route scenarios (no predator, 90 degree turns at 2 m/s for 60 s:
+- false escapes: the fraction of MAV flights in which the MAV left Normal mode without a
+  predator, on the route scenarios (90 degree turns at 2 m/s for 60 s:
   ``six-states-route-nocomm`` for states sharing, ``four-uvdar-route-nocomm`` for the UVDAR
-  sensor model and render sensing), the fraction of MAV flights in which the MAV left Normal
-  mode;
+  sensor model and render sensing) and hovering (the escape table's swarm without its
+  predator for 60 s);
 - detection delay: on the escape tables without communication (5.4 ``six-states-one-nocomm``
   for states sharing; 5.8 ``four-uvdar-one-nocomm`` for UVDAR, with the active-mode LED code
   switched off so that the test alone reads the escape), t_r and the share of runs in which
@@ -57,11 +58,14 @@ def tests_for(sensing: str) -> list[tuple[str, float, dict]]:
 
 
 def one_run(job: tuple) -> dict:
-    scenario, escape, sensing, seed = job
+    scenario, escape, sensing, seed, hover = job
     data = yaml.safe_load((BUILTIN_DIR / f"{scenario}.yaml").read_text())
     data.setdefault("params_override", {})["escape"] = escape
     if sensing is not None:
         data["sensing"] = sensing
+    if hover:  # the table's swarm without its predator
+        data.pop("predator")
+        data["duration"] = 60.0
     m = compute(Simulation(parse(data), seed=seed).run())
     return {"t_r": m["t_r"], "false_escapes": m["false_escapes"], "count": data["swarm"]["count"],
             "mav_predator": m["collisions"]["mav_predator"]}
@@ -84,12 +88,15 @@ def main(argv: list[str] | None = None) -> int:
                 sweep = [s for s in sweep if (s[0], s[1]) in {("(4.8)", 0.75), ("change", 0.5)}]
             for test, th, escape in sweep:
                 s = range(200, 200 + seeds[sensing])
-                neg = list(pool.map(one_run, [(route, escape, override, k) for k in s]))
-                pos = list(pool.map(one_run, [(table, escape, override, k) for k in s]))
+                neg = list(pool.map(one_run, [(route, escape, override, k, False) for k in s]))
+                still = list(pool.map(one_run, [(table, escape, override, k, True) for k in s]))
+                pos = list(pool.map(one_run, [(table, escape, override, k, False) for k in s]))
                 t_r = [r["t_r"] for r in pos if r["t_r"] is not None]
                 row = {
                     "sensing": sensing, "test": test, "threshold": th, "seeds": len(s),
                     "false_escape_rate": sum(r["false_escapes"] for r in neg) / sum(r["count"] for r in neg),
+                    "false_escape_rate_hover": sum(r["false_escapes"] for r in still)
+                    / sum(r["count"] for r in still),
                     "t_r_median": float(np.median(t_r)) if t_r else None,
                     "t_r_max": float(np.max(t_r)) if t_r else None,
                     "read": len(t_r) / len(pos),
@@ -116,7 +123,7 @@ def _plot(rows: list[dict], path: Path) -> None:
             sel = [r for r in rows if r["sensing"] == sensing and r["test"] == test]
             if not sel:
                 continue
-            x = [100 * r["false_escape_rate"] for r in sel]
+            x = [100 * max(r["false_escape_rate"], r["false_escape_rate_hover"]) for r in sel]
             y = [r["t_r_median"] if r["t_r_median"] is not None else 12.0 for r in sel]
             ax.plot(x, y, marker=marker, label=test)
             for r, xi, yi in zip(sel, x, y):
@@ -124,7 +131,7 @@ def _plot(rows: list[dict], path: Path) -> None:
                             textcoords="offset points")
         ax.axhspan(-15, 0, color="0.92", zorder=0)
         ax.set_title(sensing)
-        ax.set_xlabel("MAVs with a false escape on the route [%]")
+        ax.set_xlabel("MAVs with a false escape, route or hover [%]")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("median t_r [s] (12: not read; < 0: read before the predator)")
     axes[0].legend()

@@ -179,9 +179,12 @@ def headline(out: Path) -> list[str]:
         shipped = {"states": 0.02, "model": 0.5, "render": 0.5}
         for r in es["rows"]:
             if r["test"] == "change" and r["threshold"] == shipped[r["sensing"]]:
-                rows.append(_row(f"false escapes on the route scenarios, {r['sensing']} sensing",
-                                 "0", f"{_f(r['false_escape_rate'], pct=True)} of {r['seeds']} runs' MAVs",
-                                 r["false_escape_rate"] == 0, "bench_escape"))
+                worst = max(r["false_escape_rate"], r.get("false_escape_rate_hover", 0.0))
+                rows.append(_row(f"false escapes without predator (route, hover), change test, "
+                                 f"{r['sensing']} sensing", "0",
+                                 f"{_f(r['false_escape_rate'], pct=True)}, "
+                                 f"{_f(r.get('false_escape_rate_hover'), pct=True)} of the MAVs",
+                                 worst == 0, "bench_escape"))
     det = _load(out, "bench_detector")
     if det:
         rows.append(_row("detector AP50, test split", ">= 0.95", f"{det['test']['coco']['AP50']:.3f}",
@@ -353,20 +356,22 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "",
             "`bench_escape.py`, closed loop, seeds from "
             f"{es['seeds_from']} (states {es['seeds']['states']}, model {es['seeds']['model']}, "
-            f"render {es['seeds']['render']} per row): MAVs that leave Normal mode on the route "
-            "scenarios (no predator, 90 degree turns at 2 m/s, 60 s) against t_r in Table 5.4 "
+            f"render {es['seeds']['render']} per row): MAVs that leave Normal mode without a predator, "
+            "on the route scenarios (90 degree turns at 2 m/s, 60 s) and hovering (60 s), against "
+            "t_r in Table 5.4 "
             "(states) or 5.8 (UVDAR, the active-mode LED code off), over each test's threshold. "
             "(4.8) with the hover gate of 0.2 m/s; t_r < 0 is an escape read before any MAV saw "
             "the predator. Shipped: (4.8) 0.75 in the thesis, the change test 0.02 (states) and "
             "0.5 (UVDAR).",
             "",
-            "| sensing | test | threshold | false escapes on the route | median t_r [s] | max t_r [s] "
-            "| runs read | MAV-predator contacts |",
-            "|---|---|---|---|---|---|---|---|",
+            "| sensing | test | threshold | false escapes, route | false escapes, hover | median t_r [s] "
+            "| max t_r [s] | runs read | MAV-predator contacts |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         lines += [
             f"| {r['sensing']} | {r['test']} | {r['threshold']:g} | "
-            f"{_f(r['false_escape_rate'], pct=True)} | {_f(r['t_r_median'])} | {_f(r['t_r_max'])} | "
+            f"{_f(r['false_escape_rate'], pct=True)} | {_f(r.get('false_escape_rate_hover'), pct=True)} | "
+            f"{_f(r['t_r_median'])} | {_f(r['t_r_max'])} | "
             f"{_f(r['read'], pct=True)} | {r['mav_predator']} |"
             for r in es["rows"]
         ]

@@ -29,11 +29,6 @@ predator:
   # the MAV the predator reaches first (the grid's corner towards +x): in the thesis the one MAV
   # that sees it detects it 0.03-0.12 s after the predator first comes within d_E1 of any MAV
   seer: 5
-# Beyond the thesis: the change test (controller.params.ChangeParams) reads an escape from the
-# neighbours' shared velocities. The thesis' velocity variance (4.8) compares two consecutive
-# velocities and reads a smoothly accelerating neighbour late or never (t_r 2.3 s in 5.2, none
-# in 5.4, benchmarks/discussion.md). `passive_trigger: velocity` flies the thesis' test.
 params_override:
   escape:
-    passive_trigger: change
-    change: {}
+    delta_min_speed: 0.2
