@@ -3,8 +3,8 @@
 Each benchmark script runs in its own process and writes ``DIR/<name>.json`` (its
 figures, the machine, the versions and the seeds) and, where it plots, a PNG beside
 it; then ``DIR/BENCHMARKS.md`` gathers them in tables next to the thesis' numbers.
-``--quick`` (fewer frames, flights and seeds) finishes within 10 minutes on 2 cores
-and writes the same files. ``--docs`` also copies the report over the repository's
+``--quick`` runs fewer frames, flights and seeds (the study with 5 seeds and one render
+run per table) and writes the same files. ``--docs`` also copies the report over the repository's
 ``BENCHMARKS.md`` and its plots into ``docs/benchmarks/``.
 
 Run: ``python benchmarks/run_all.py [--quick] --out DIR [--docs] [--only NAME ...]``
@@ -176,12 +176,12 @@ def headline(out: Path) -> list[str]:
                          "bench_study"))
     es = _load(out, "bench_escape")
     if es:
-        shipped = {"states": 0.02, "model": 0.5, "render": 0.5}
+        change_at = {"states": 0.02, "model": 0.5, "render": 0.5}
         for r in es["rows"]:
-            if r["test"] == "change" and r["threshold"] == shipped[r["sensing"]]:
+            if (r["test"], r["threshold"]) in {("(4.8)", 0.75), ("change", change_at[r["sensing"]])}:
                 worst = max(r["false_escape_rate"], r.get("false_escape_rate_hover", 0.0))
-                rows.append(_row(f"false escapes without predator (route, hover), change test, "
-                                 f"{r['sensing']} sensing", "0",
+                rows.append(_row(f"false escapes without predator (route, hover), {r['test']} at "
+                                 f"{r['threshold']:g}, {r['sensing']} sensing", "0",
                                  f"{_f(r['false_escape_rate'], pct=True)}, "
                                  f"{_f(r.get('false_escape_rate_hover'), pct=True)} of the MAVs",
                                  worst == 0, "bench_escape"))
@@ -532,7 +532,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer runs; within 10 minutes on 2 cores")
+    ap.add_argument("--quick", action="store_true", help="fewer frames, flights and seeds")
     ap.add_argument("--out", type=Path, required=True, help="folder for the JSON results and the report")
     ap.add_argument(
         "--only", nargs="*", choices=sorted(BENCHES), help="run only these (the report uses all found)"

@@ -26,9 +26,6 @@ predator:
     centre:
       speed: 3.0
   seen_by: one
-  # the MAV the predator reaches first (the grid's corner towards +x): in the thesis the one MAV
-  # that sees it detects it 0.03-0.12 s after the predator first comes within d_E1 of any MAV
-  seer: 5
 params_override:
   escape:
     delta_min_speed: 0.2
