@@ -68,9 +68,9 @@ def test_an_oversensitive_test_reads_escapes_on_the_route():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["six-states-all-nocomm", "six-states-one-nocomm"])
 def test_the_change_test_reads_tables_5_2_and_5_4_within_half_a_second(name):
-    """The change test against the scenarios' velocity variance (4.8) on the same run: t_r at
-    most 0.5 s and defined, where (4.8) reads the smooth escape late or never (Tables 5.2,
-    5.4: 0.92 s and 0.93 s in the thesis)."""
+    """The change test against the scenarios' velocity variance (4.8) on the same run of a seed
+    the study does not use: t_r at most 0.5 s and defined, where (4.8) reads the smooth escape
+    late or never (Tables 5.2, 5.4: 0.92 s and 0.93 s in the thesis)."""
     sc = with_escape(name, {"passive_trigger": "change", "change": {}}, duration=22.0)
     m = compute(Simulation(sc, seed=106).run())
     assert m["t_r"] is not None and m["t_r"] <= 0.5
