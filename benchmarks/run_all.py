@@ -361,8 +361,9 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "t_r in Table 5.4 "
             "(states) or 5.8 (UVDAR, the active-mode LED code off), over each test's threshold. "
             "(4.8) with the hover gate of 0.2 m/s; t_r < 0 is an escape read before any MAV saw "
-            "the predator. Shipped: (4.8) 0.75 in the thesis, the change test 0.02 (states) and "
-            "0.5 (UVDAR).",
+            "the predator. The built-in scenarios without communication fly (4.8) at 0.75 (states "
+            "sharing) or the LED code (UVDAR); the change test's settings are 0.02 (states) and 0.5 "
+            "(`four-uvdar-route-nocomm`).",
             "",
             "| sensing | test | threshold | false escapes, route | false escapes, hover | median t_r [s] "
             "| max t_r [s] | runs read | MAV-predator contacts |",
