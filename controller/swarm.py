@@ -224,20 +224,16 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
 
 def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: ChangeParams) -> ChangeState:
     """The change test (controller.change) of every agent's neighbours, aligned with ``obs.nbr_ids``."""
-    found, src = _align(mem.prev_ids, obs.nbr_ids)
-    prev = mem.change
-    if prev is None or prev.g.shape != mem.prev_ids.shape:
-        prev = ChangeState.fresh(np.zeros(mem.prev_ids.shape + (3,)))
-        found = np.zeros_like(found)
-    flat = ChangeState(prev.u.reshape(-1, 3), prev.a_mean.reshape(-1, 3), prev.g.reshape(-1),
-                       prev.age.reshape(-1))
     dt = 0.0 if mem.t_prev is None else t - mem.t_prev
     own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
     u = obs.nbr_vel - own[:, None, :]
-    known = found & obs.nbr_mask
-    if not known.any():
-        return change_step(ChangeState.fresh(u), known, u, dt, params)
-    return change_step(flat[src], known, u, dt, params)
+    prev = mem.change  # laid out like mem.prev_ids
+    found, src = _align(mem.prev_ids, obs.nbr_ids)
+    if prev is None or not found.any():
+        return change_step(ChangeState.fresh(u), found, u, dt, params)
+    flat = ChangeState(prev.u.reshape(-1, 3), prev.a_mean.reshape(-1, 3), prev.g.reshape(-1),
+                       prev.age.reshape(-1))
+    return change_step(flat[src], found, u, dt, params)
 
 
 class SwarmController:

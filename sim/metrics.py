@@ -86,7 +86,8 @@ def compute(result: SimResult) -> dict:
     groups = [connected_groups(log.position[k][flying[k]], p.r_b) for k in range(0, len(t), 10)]
     duration = float(t[-1]) if len(t) else 0.0
 
-    nearest_pred = np.min(d_pred_f, axis=1) if d_pred_f.size else np.zeros(0)
+    nearest_pred = np.min(d_pred_f, axis=1)
+    nearest_pred = nearest_pred[np.isfinite(nearest_pred)]  # steps with a flying MAV and a predator
 
     def num(x: float) -> float | None:
         return None if x is None or not np.isfinite(x) else float(x)
@@ -98,8 +99,7 @@ def compute(result: SimResult) -> dict:
         "scenario": sc.name, "seed": result.seed, "table": sc.spec.table,
         "t_s": ms(t_s), "t_d": ms(t_d), "t_e": ms(t_e), "t_r": ms(t_r),
         "min_dist_predator": num(d_pred_f.min()),
-        "mean_dist_predator": num(np.mean(nearest_pred[np.isfinite(nearest_pred)])
-                                  if np.isfinite(nearest_pred).any() else None),
+        "mean_dist_predator": num(nearest_pred.mean()) if nearest_pred.size else None,
         "min_dist_agents": num(min_agents),
         "min_dist_obstacles": num(d_obst.min()),
         "collisions": {"mav_mav": mav_mav, "mav_predator": int(caught.sum()), "mav_obstacle": mav_obstacle},

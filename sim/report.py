@@ -83,7 +83,8 @@ def _positions_plot(result: SimResult, metrics: dict, path: Path, plt) -> Path:
     xy = log.position[:, :, :2]
     segments = np.stack([xy[:-1], xy[1:]], axis=2).transpose(1, 0, 2, 3).reshape(-1, 2, 2)
     modes = log.mode[1:].T.reshape(-1)
-    ax.add_collection(LineCollection(segments, colors=[MODE_COLOURS[int(m)] for m in modes], lw=1.2))
+    palette = np.array(list(MODE_COLOURS.values()))
+    ax.add_collection(LineCollection(segments, colors=palette[modes], lw=1.2))
     for i in range(n):
         ax.plot(*xy[0, i], "k.", ms=4)
         if n <= 30:
@@ -111,7 +112,7 @@ def _positions_plot(result: SimResult, metrics: dict, path: Path, plt) -> Path:
     from matplotlib.colors import ListedColormap
 
     ax.imshow(log.mode.T, aspect="auto", interpolation="nearest", origin="lower",
-              cmap=ListedColormap(list(MODE_COLOURS.values())), vmin=-0.5, vmax=2.5,
+              cmap=ListedColormap(palette.tolist()), vmin=-0.5, vmax=2.5,
               extent=(t[0], t[-1], -0.5, n - 0.5))
     for key, colour in (("t_s", "tab:green"), ("t_d", "k"), ("t_e", "tab:purple")):
         if metrics.get(key) is not None:
@@ -136,39 +137,31 @@ def plots(result: SimResult, metrics: dict, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sim import world as wl
 
     log = result.log
     t = log.t
-    files = []
     name = result.scenario.name
+    files = [_positions_plot(result, metrics, out / "positions.png", plt)]
 
-    has_predator = result.scenario.has_predator
-    files.append(_positions_plot(result, metrics, out / "positions.png", plt))
-
-    if not has_predator:  # no distance to a predator to plot
-        return _agent_plots(result, log, t, name, out, files, plt)
-    d = np.linalg.norm(log.position - log.predator[:, None, :], axis=2)
-    d = np.where(log.flying, d, np.nan)
-    fig, ax = plt.subplots(figsize=(10, 4.5))
-    ax.plot(t, d, lw=0.8, alpha=0.6)
-    ax.plot(t, np.nanmin(d, axis=1), "k", lw=2, label="min")
-    ax.plot(t, np.nanmean(d, axis=1), "k--", lw=1.5, label="mean")
-    esc = result.scenario.params.escape
-    if esc is not None:
-        ax.axhline(esc.d_e1, color="r", lw=0.8, ls=":", label="d_E1")
-        ax.axhline(esc.d_e2, color="m", lw=0.8, ls=":", label="d_E2")
-    for key, colour in (("t_s", "tab:orange"), ("t_d", "tab:red"), ("t_e", "tab:green")):
-        if metrics.get(key) is not None:
-            ax.axvline(metrics[key], color=colour, lw=1, label=key)
-    ax.set_ylim(0, min(60, np.nanmax(d) * 1.05 if np.isfinite(np.nanmax(d)) else 60))
-    ax.legend(ncol=4, fontsize=8)
-    _finish(fig, ax, f"{name}: distance of each MAV to the predator", out / "predator_distance.png", files)
-    return _agent_plots(result, log, t, name, out, files, plt)
-
-
-def _agent_plots(result: SimResult, log, t, name: str, out: Path, files: list[Path], plt) -> list[Path]:
-    """The distances between MAVs and to obstacles."""
-    from sim import world as wl
+    if result.scenario.has_predator:
+        d = np.linalg.norm(log.position - log.predator[:, None, :], axis=2)
+        d = np.where(log.flying, d, np.nan)
+        fig, ax = plt.subplots(figsize=(10, 4.5))
+        ax.plot(t, d, lw=0.8, alpha=0.6)
+        ax.plot(t, np.nanmin(d, axis=1), "k", lw=2, label="min")
+        ax.plot(t, np.nanmean(d, axis=1), "k--", lw=1.5, label="mean")
+        esc = result.scenario.params.escape
+        if esc is not None:
+            ax.axhline(esc.d_e1, color="r", lw=0.8, ls=":", label="d_E1")
+            ax.axhline(esc.d_e2, color="m", lw=0.8, ls=":", label="d_E2")
+        for key, colour in (("t_s", "tab:orange"), ("t_d", "tab:red"), ("t_e", "tab:green")):
+            if metrics.get(key) is not None:
+                ax.axvline(metrics[key], color=colour, lw=1, label=key)
+        ax.set_ylim(0, min(60, np.nanmax(d) * 1.05 if np.isfinite(np.nanmax(d)) else 60))
+        ax.legend(ncol=4, fontsize=8)
+        _finish(fig, ax, f"{name}: distance of each MAV to the predator", out / "predator_distance.png",
+                files)
 
     n = log.position.shape[1]
     if n > 1:
