@@ -168,7 +168,11 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
 # Overrides that fly the thesis' controller and rig in the 4-MAV UVDAR scenarios, which add the
 # braking term (controller.params.BrakingParams), Kalman-filtered neighbour velocities and a
 # third fisheye facing back.
-THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-right"))
+# The escape direction of (4.1): the shipped escape scenarios fly the lateral escape
+# (controller.params.LateralParams). The render-sensing runs fly (4.1) (bench_evasion.py compares
+# the two directions under render sensing too).
+THESIS_DIRECTION = (("params_override.escape.lateral", None),)
+THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-right")) + THESIS_DIRECTION
 THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 
 
@@ -176,12 +180,12 @@ THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 # scenarios add the 4-MAV scenarios' braking, filtered velocities and back camera, and let an
 # Active MAV within r_O of an obstacle slide along it with its escape
 # (controller.params.ObstacleParams.slide_escape); the variants take these away. The
-# states-sharing ones fly the thesis' controller.
+# states-sharing ones fly the thesis' controller but for the lateral escape.
 THESIS_SLIDE = (("params_override.obstacle.slide_escape", 0.0),)
 OBSTACLE_VARIANTS = {
     "obstacles-uvdar-house": {"as shipped": (), "thesis' slide": THESIS_SLIDE,
                               "thesis' controller and rig": THESIS_CONTROLLER + THESIS_SLIDE},
-    "obstacles-states-house": {"as shipped (thesis)": (),
+    "obstacles-states-house": {"as shipped": (), "thesis' controller": THESIS_DIRECTION,
                                "slide with the escape": (("params_override.obstacle.slide_escape", 0.5),)},
 }
 OBSTACLE_VARIANTS["obstacles-uvdar-forest"] = OBSTACLE_VARIANTS["obstacles-uvdar-house"]
@@ -241,6 +245,8 @@ def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list 
     sensing or ``render``: their default, render sensing, costs about half a minute a run."""
     base = (("sensing", "model"),) if "uvdar" in scenario and key != "sensing" and not render else ()
     base += tuple(extra)
+    if render and THESIS_DIRECTION[0] not in base:
+        base += THESIS_DIRECTION
     if key is None:
         return [Task(scenario, s, base) for s in seeds]
     return [Task(scenario, s, base + ((key, v),)) for v in values for s in seeds]
@@ -391,7 +397,8 @@ def main(argv: list[str] | None = None) -> int:
             run_seeds = seeds[:2] if args.quick else seeds[:10]
         if name == "predator_cnn_vs_uvdar":  # every control step renders RGB frames and runs the CNN
             run_seeds = seeds[:2] if args.quick else seeds[:5]
-        r = run_sweep(tasks(scenario, run_seeds, key, values, render=render, extra=extra[0] if extra else ()),
+        extra = (extra[0] if extra else ()) + (THESIS_DIRECTION if name in RENDER_GRIDS else ())
+        r = run_sweep(tasks(scenario, run_seeds, key, values, render=render, extra=extra),
                       args.work / name, workers=args.workers)
         study["beyond"][name] = grid_summary(r, key, metrics)
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}

@@ -18,10 +18,10 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controller import forces
+from controller import evasion, forces
 from controller.change import ChangeState, change_step
 from controller.obstacles import nearest_per_cluster
-from controller.params import ChangeParams, PassiveTrigger, SwarmParams
+from controller.params import ChangeParams, LateralParams, PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 
@@ -123,6 +123,7 @@ class EscapeMemory:
     last_predators: Vec = field(default_factory=lambda: np.zeros((0, 3)))  # (n,3) world, m
     change: dict[int, ChangeState] = field(default_factory=dict)  # the change test, per neighbour
     t_previous: float | None = None  # s, the last step's time
+    predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
 
 
 @dataclass(frozen=True)
@@ -297,11 +298,14 @@ class ObstacleClustering:
 
 
 def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
-                params: SwarmParams, clustering: ObstacleClustering | None = None) -> ForceBreakdown:
+                params: SwarmParams, clustering: ObstacleClustering | None = None,
+                track: evasion.PredatorTrack | None = None) -> ForceBreakdown:
     """The Total force of a mode: (2.26) Normal, (4.4) Active, (4.7) Passive.
 
     Only neighbours within r_B count (section 2.1). With ``clustering`` the obstacle
     points are first reduced to the nearest point of each obstacle (beyond the thesis).
+    With ``params.escape.lateral`` and the agent's predator ``track`` (one row) the Escape
+    force takes the direction of ``controller.evasion`` instead of (4.1)'s.
     """
     nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b)]
     zero = np.zeros(3)
@@ -313,7 +317,16 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
     f_e = zero
     if mode is EscapeMode.ACTIVE and len(predators_world):
         assert params.escape is not None
-        f_e = forces.escape(predators_world - obs.own.position, params.escape.force)
+        rel = predators_world - obs.own.position
+        lateral = params.escape.lateral
+        if lateral is None or track is None:
+            f_e = forces.escape(rel, params.escape.force)
+        else:  # beyond the thesis: (4.1)'s gain along the direction of LateralParams
+            vel, ok = track.velocity(lateral)
+            group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
+            away = evasion.escape_directions(rel[None], vel, ok, group, lateral)[0]
+            eps = forces.escape_gain(np.linalg.norm(rel, axis=1), params.escape.force)
+            f_e = (eps[:, None] * away).sum(axis=0) / len(rel)
     f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
            if params.obstacle is not None else zero)
     f_f = zero
@@ -342,6 +355,23 @@ def desired_position(own: AgentState, force: ArrayLike, dt: float,
     v_new = own.velocity + a * dt  # (2.29), k_vv = 1, k_va = 1
     p_new = own.position + own.velocity * dt + 0.5 * k_pa * a * dt**2  # (2.32)
     return p_new, v_new
+
+
+def _track_predator(track: evasion.PredatorTrack | None, obs: Observation, t: float,
+                    params: LateralParams, communication: bool) -> evasion.PredatorTrack:
+    """One step of the agent's predator filter (controller.evasion): the nearest predator it
+    sees, else (with communication) the nearest one reported to it."""
+    own = obs.own.position
+    z, has = evasion.nearest(obs.predators[None], np.ones((1, len(obs.predators)), dtype=bool))
+    z = z + own
+    if communication and not has[0]:
+        reported = [m.predators for m in obs.messages if m.mode is EscapeMode.ACTIVE and len(m.predators)]
+        if reported:
+            rep = np.concatenate(reported) - own
+            z, has = evasion.nearest(rep[None], np.ones((1, len(rep)), dtype=bool))
+            z = z + own
+    return evasion.track_step(track if track is not None else evasion.PredatorTrack.empty(1), z, has, t,
+                              params)
 
 
 class EscapeController:
@@ -375,12 +405,17 @@ class EscapeController:
         obs = Observation(own, neighbours, forces.as_points(predators, "predators"),
                           forces.as_points(obstacle_points, "obstacle_points"), tuple(messages),
                           None if velocity_ref is None else np.asarray(velocity_ref, float).reshape(3))
+        lateral = self.params.escape.lateral if self.params.escape is not None else None
+        if lateral is not None:
+            self.memory = replace(self.memory, predator_track=_track_predator(
+                self.memory.predator_track, obs, t, lateral, self.communication))
         if self.params.has_escape:
             self.memory, predators_world = next_mode(self.memory, obs, t, self.params,
                                                      self.communication)
         else:
             predators_world = np.zeros((0, 3))
-        breakdown = total_force(self.memory.mode, obs, predators_world, self.params, self.clustering)
+        breakdown = total_force(self.memory.mode, obs, predators_world, self.params, self.clustering,
+                                self.memory.predator_track)
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         p_new, v_new = desired_position(own, breakdown.total, dt)

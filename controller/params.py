@@ -165,6 +165,36 @@ class ChangeParams:
 
 
 @dataclass(frozen=True)
+class LateralParams:
+    """Beyond the thesis: an escape direction that leaves the predator's path
+    (``controller.evasion``).
+
+    The Escape force (4.1) points straight away from the predator: ahead of a faster predator
+    that is along the predator's own path, where it runs the agent down. With the predator's
+    velocity ``v_P`` (a constant-velocity Kalman filter of the positions the escape uses) the
+    agent takes, among the directions in the plane of ``v_P`` and its own offset from the
+    predator's line, the one whose straight-line encounter at ``prey_speed`` against
+    ``v_P`` has the largest closest approach: for a prey on the line this is Weihs and Webb's
+    (1984) optimum ``cos alpha = U / V`` from the predator's heading, for one beside it more
+    lateral, for one behind a receding predator (4.1) itself. The side is that of the local
+    group's centroid (own offset from the line and the mean offset of the neighbours within
+    r_B, weighted alike), so that a MAV near the line joins its neighbours. The gain (4.2)
+    is unchanged: only the direction of (4.1) turns.
+    """
+
+    prey_speed: float = 2.0  # m/s, the agent's escape speed U (the MPC tracker's v_max)
+    min_speed: float = 0.5  # m/s, a slower predator estimate keeps (4.1)
+    position_std: float = 0.5  # m, the filter's measurement noise of a predator position
+    accel_std: float = 1.0  # m/s^2, the filter's process noise (predator manoeuvres)
+    velocity_std: float = 1.0  # m/s, the estimate is used once its std is below this
+    hold: float = 3.0  # s, the track is dropped after this long without a position
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "prey_speed", "min_speed", "position_std", "accel_std",
+                        "velocity_std", "hold")
+
+
+@dataclass(frozen=True)
 class EscapeParams:
     """Escape behaviour parameters (chapter 4): force gains and mode transitions."""
 
@@ -182,6 +212,8 @@ class EscapeParams:
     # Beyond the thesis: the change test (ChangeParams), read besides passive_trigger (with
     # passive_trigger 'change', alone). None: the thesis' trigger only.
     change: ChangeParams | None = None
+    # Beyond the thesis: the escape direction of LateralParams. None: (4.1), away from the predator.
+    lateral: LateralParams | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
@@ -296,6 +328,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "following"): FollowingParams,
     (SwarmParams, "braking"): BrakingParams,
     (EscapeParams, "change"): ChangeParams,
+    (EscapeParams, "lateral"): LateralParams,
     (ModeParams, "cohesion"): CohesionParams,
     (ModeParams, "separation"): SeparationParams,
 }

@@ -17,10 +17,10 @@ from types import SimpleNamespace
 import numpy as np
 from numpy.typing import NDArray
 
-from controller import forces
+from controller import evasion, forces
 from controller.change import ChangeState, change_step
 from controller.escape import MAX_REPORTED, EscapeMode
-from controller.params import ChangeParams, PassiveTrigger, SwarmParams
+from controller.params import ChangeParams, LateralParams, PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -108,6 +108,7 @@ class SwarmMemory:
     prev_vel: Vec  # (N,K',3)
     t_prev: float | None = None
     change: ChangeState | None = None  # the change test's state (ChangeParams), aligned with prev_ids
+    predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -236,6 +237,21 @@ def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: Ch
     return change_step(flat[src], found, u, dt, params)
 
 
+def _track_predator(track: evasion.PredatorTrack | None, obs: SwarmObservation, t: float,
+                    params: LateralParams, communication: bool) -> evasion.PredatorTrack:
+    """One step of every agent's predator filter (controller.evasion): the nearest predator it
+    sees, else (with communication) the nearest one reported to it."""
+    n = len(obs.position)
+    own, has = evasion.nearest(obs.predators.values, obs.predators.mask)
+    z = own + obs.position
+    if communication:
+        rep, has_rep = evasion.nearest(obs.reported.values - obs.position[:, None, :], obs.reported.mask)
+        z = np.where(has[:, None], z, rep + obs.position)
+        has = has | has_rep
+    return evasion.track_step(track if track is not None else evasion.PredatorTrack.empty(n), z, has, t,
+                              params)
+
+
 class SwarmController:
     """``EscapeController`` for N agents at once (same decisions, vectorised)."""
 
@@ -325,7 +341,7 @@ class SwarmController:
         self.memory = SwarmMemory(mode=mode, t_passive_start=start, t_last_detection=t_last,
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
-                                  t_prev=mem.t_prev, change=change)
+                                  t_prev=mem.t_prev, change=change, predator_track=mem.predator_track)
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
     def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded) -> dict[str, Vec]:
@@ -355,7 +371,13 @@ class SwarmController:
             d_e, u_e = forces.unit_vectors(rel)
             eps = forces.escape_gain(d_e, p.escape.force)
             cnt = predators.mask.sum(axis=1)
-            f_e = -_masked_sum(eps[..., None] * u_e, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
+            away = -u_e  # (4.1)
+            track = self.memory.predator_track
+            if p.escape.lateral is not None and track is not None:  # beyond the thesis (LateralParams)
+                vel, ok = track.velocity(p.escape.lateral)
+                group = _wsum(near.astype(np.float64), obs.nbr_rel) * inv_count
+                away = evasion.escape_directions(rel, vel, ok, group, p.escape.lateral)
+            f_e = _masked_sum(eps[..., None] * away, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
         f_o = np.zeros((n, 3))
         if p.obstacle is not None and obs.obstacles.values.shape[1]:
@@ -398,6 +420,10 @@ class SwarmController:
         t_prev = self.memory.t_prev
         if t_prev is not None and t < t_prev:
             raise ValueError(f"control step at t={t} s is earlier than the last one ({t_prev} s)")
+        lateral = self.params.escape.lateral if self.params.escape is not None else None
+        if lateral is not None:
+            self.memory.predator_track = _track_predator(self.memory.predator_track, obs, t, lateral,
+                                                         self.communication)
         if self.params.has_escape and escape_enabled:
             predators = self._transition(obs, t)
         else:

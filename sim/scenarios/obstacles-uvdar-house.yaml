@@ -38,8 +38,13 @@ world:
 # (controller.params.ObstacleParams.slide_escape): the thesis' orthogonal force (2.22) slid the
 # one MAV the house lost in 50 model seeds along the predator's path until it was caught.
 tracking: kalman
+# Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
+# the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
+# along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
 params_override:
   braking: {}
+  escape:
+    lateral: {}
   obstacle:
     slide_escape: 0.5
 uvdar_rig: left-right-back

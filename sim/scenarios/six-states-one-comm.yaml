@@ -26,6 +26,10 @@ predator:
     centre:
       speed: 3.0
   seen_by: one
+# Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
+# the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
+# along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
 params_override:
   escape:
     delta_min_speed: 0.2
+    lateral: {}

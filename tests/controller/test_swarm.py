@@ -35,7 +35,8 @@ def random_inputs(rng, k, pos, vel):
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("preset", ["gazebo-6-states", "gazebo-4-uvdar", "matlab-50", "boids-states",
                                     "obstacles-4-uvdar+slide", "gazebo-6-states+change",
-                                    "gazebo-4-uvdar+change"])
+                                    "gazebo-4-uvdar+change", "gazebo-6-states+lateral",
+                                    "obstacles-4-uvdar+lateral"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -46,6 +47,8 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         change = {"passive_trigger": "change", "change": {}} if name == "gazebo-6-states" else \
             {"change": {"drift": 0.5, "threshold": 0.3, "smoothing": 1.0}}
         params = SwarmParams.from_dict({"escape": change}, base=params)
+    if slide == "lateral":  # beyond the thesis: the escape leaves the predator's path
+        params = SwarmParams.from_dict({"escape": {"lateral": {}}}, base=params)
     if seed % 2:  # the hover gate of (4.8) as the built-in states-sharing scenarios use it
         params = SwarmParams.from_dict({"escape": {"delta_min_speed": 0.2}}, base=params) \
             if params.has_escape else params

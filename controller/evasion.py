@@ -1,0 +1,135 @@
+"""An escape direction that leaves the predator's path (beyond the thesis).
+
+``controller.params.LateralParams`` states the rule and why. This module holds its two
+parts, vectorised over any batch of agents so that the single-agent ``EscapeController``
+and the swarm-wide ``SwarmController`` run the same arithmetic:
+
+- ``PredatorTrack`` / ``track_step``: per agent, a constant-velocity Kalman filter of the
+  predator's world position, fed with the nearest predator the agent sees (or, with
+  communication, the nearest one reported to it), which gives the predator's velocity;
+- ``escape_directions``: the unit direction that replaces (4.1)'s ``-p/||p||``.
+
+World-aligned frame, metres, seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controller.params import LateralParams
+
+Vec = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+# Candidate headings, from the predator's heading (0) round to the side away from its line (pi).
+_ANGLES = np.linspace(0.0, np.pi, 37)
+_TIE = 1e-3  # m per unit of alignment with (4.1): equal closest approaches keep (4.1)'s direction
+
+
+@dataclass(frozen=True, eq=False)
+class PredatorTrack:
+    """The filter of a batch of ``N`` agents; the covariance is the same on the three axes."""
+
+    x: Vec  # (N,3) m, predator position
+    v: Vec  # (N,3) m/s, predator velocity
+    P: Vec  # (N,2,2) covariance of (position, velocity) per axis
+    t: Vec  # (N,) s, time of the state
+    t_seen: Vec  # (N,) s, last measurement
+    alive: Mask  # (N,)
+
+    @staticmethod
+    def empty(n: int) -> PredatorTrack:
+        return PredatorTrack(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 2, 2)), np.zeros(n),
+                             np.full(n, -np.inf), np.zeros(n, dtype=bool))
+
+    def velocity(self, params: LateralParams) -> tuple[Vec, Mask]:
+        """The predator's velocity ``(N,3)`` and where the estimate is good enough to use."""
+        ok = self.alive & (self.P[:, 1, 1] < params.velocity_std**2)
+        return self.v, ok
+
+
+def track_step(track: PredatorTrack, z: Vec, has: Mask, t: float, params: LateralParams) -> PredatorTrack:
+    """Predict every live track to ``t`` and update those with a measurement ``z`` ``(N,3)``
+    (``has``); a measurement without a live track starts one at rest."""
+    dt = np.where(track.alive, np.maximum(t - track.t, 0.0), 0.0)
+    x = track.x + track.v * dt[:, None]
+    # F P F^T + Q of the constant-velocity model with white acceleration noise.
+    p00, p01, p11 = track.P[:, 0, 0], track.P[:, 0, 1], track.P[:, 1, 1]
+    q = params.accel_std**2
+    n00 = p00 + 2 * dt * p01 + dt**2 * p11 + q * dt**3 / 3
+    n01 = p01 + dt * p11 + q * dt**2 / 2
+    n11 = p11 + q * dt
+    r = params.position_std**2
+    s = n00 + r
+    k0, k1 = n00 / s, n01 / s
+    upd = has & track.alive
+    innov = z - x
+    x = np.where(upd[:, None], x + k0[:, None] * innov, x)
+    v = np.where(upd[:, None], track.v + k1[:, None] * innov, track.v)
+    n00, n01, n11 = (np.where(upd, (1 - k0) * n00, n00), np.where(upd, (1 - k0) * n01, n01),
+                     np.where(upd, n11 - k1 * n01, n11))
+    start = has & ~track.alive
+    x = np.where(start[:, None], z, x)
+    v = np.where(start[:, None], 0.0, v)
+    v0 = (3.0 * params.velocity_std) ** 2  # a predator's speed is unknown at first sight
+    n00, n01, n11 = np.where(start, r, n00), np.where(start, 0.0, n01), np.where(start, v0, n11)
+    P = np.stack([np.stack([n00, n01], -1), np.stack([n01, n11], -1)], -2)
+    t_seen = np.where(has, t, track.t_seen)
+    alive = (track.alive | has) & (t - t_seen <= params.hold)
+    return PredatorTrack(x, v, P, np.full(len(x), float(t)), t_seen, alive)
+
+
+def nearest(rel: Vec, mask: Mask) -> tuple[Vec, Mask]:
+    """Per row, the nearest masked entry of ``rel`` ``(N,Q,3)`` and whether there is one."""
+    if rel.shape[1] == 0:
+        return np.zeros((len(rel), 3)), np.zeros(len(rel), dtype=bool)
+    d = np.where(mask, np.einsum("nqi,nqi->nq", rel, rel), np.inf)
+    k = np.argmin(d, axis=1)
+    return rel[np.arange(len(rel)), k], mask.any(axis=1)
+
+
+def _unit(v: Vec) -> tuple[Vec, Vec]:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 1e-9), n[..., 0]
+
+
+def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
+                      params: LateralParams) -> Vec:
+    """Unit escape directions for predators at ``rel`` ``(N,Q,3)`` (predator minus agent).
+
+    ``velocity`` ``(N,3)`` is each agent's estimate of the predator's velocity, ``valid``
+    ``(N,)`` where it holds; ``group_offset`` ``(N,3)`` the mean position of the agent's
+    neighbours relative to it (zero without neighbours), which decides the side. Rows
+    without a valid estimate, or with a predator slower than ``min_speed``, get (4.1)'s
+    ``-rel/||rel||``.
+    """
+    away, _ = _unit(-rel)  # (4.1)
+    vel = np.broadcast_to(velocity[:, None, :], rel.shape)
+    head, speed = _unit(vel)
+    q = -rel  # the agent relative to the predator
+    along = np.einsum("nqi,nqi->nq", q, head)
+    offset = q - along[..., None] * head
+    side = offset + 0.5 * group_offset[:, None, :]  # own offset and the neighbours' mean, alike
+    side = side - np.einsum("nqi,nqi->nq", side, head)[..., None] * head
+    side_u, side_n = _unit(side)
+    # On the line with a symmetric group: the left of the predator's heading, the same for all.
+    left, left_n = _unit(np.cross(np.array([0.0, 0.0, 1.0]), head))
+    left = np.where((left_n > 1e-6)[..., None], left, _unit(np.cross(np.array([1.0, 0.0, 0.0]), head))[0])
+    side_u = np.where((side_n > 1e-3)[..., None], side_u, left)
+    cand = (np.cos(_ANGLES)[:, None, None, None] * head + np.sin(_ANGLES)[:, None, None, None] * side_u)
+    cand = np.concatenate([cand, away[None]], axis=0)  # (C,N,Q,3)
+    w = params.prey_speed * cand - vel  # velocity of the agent relative to the predator
+    w2 = np.einsum("cnqi,cnqi->cnq", w, w)
+    qw = np.einsum("nqi,cnqi->cnq", q, w)
+    closing = qw < 0
+    s = np.where(closing, qw / np.maximum(w2, 1e-12), 0.0)
+    closest = np.linalg.norm(q - s[..., None] * w, axis=-1)  # the straight-line closest approach
+    score = closest + _TIE * np.einsum("cnqi,nqi->cnq", cand, away)
+    best = np.argmax(score, axis=0)  # (N,Q)
+    n_idx, q_idx = np.indices(best.shape)
+    out = cand[best, n_idx, q_idx]
+    use = (valid[:, None] & (speed >= params.min_speed))[..., None]
+    return np.where(use, out, away)
