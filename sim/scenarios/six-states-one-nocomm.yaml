@@ -26,6 +26,9 @@ predator:
     centre:
       speed: 3.0
   seen_by: one
+  # the MAV the predator reaches first (the grid's corner towards +x): in the thesis the one MAV
+  # that sees it detects it 0.03-0.12 s after the predator first comes within d_E1 of any MAV
+  seer: 5
 # Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
 # the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
 # along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
