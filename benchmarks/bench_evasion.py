@@ -11,7 +11,7 @@ MAV-predator contacts, and group splits (runs whose swarm fell into more than on
 r_B-connected MAVs; ``sim.metrics``). Seeds from 300 on: none of them is the study's (0-19),
 bench_escape's (200 on) or the scenarios' default.
 
-Run: ``python benchmarks/bench_evasion.py [--seeds 20] [--render] [--out FILE]``
+Run: ``python benchmarks/bench_evasion.py [--quick] [--seeds 20] [--render [--render-seeds N]] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -87,6 +87,7 @@ def cases(render: bool) -> list[tuple[str, str, str | None, float | None]]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="5 seeds, one render seed")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--render", action="store_true", help="also the four-MAV tables with render sensing")
     ap.add_argument("--render-seeds", type=int, default=None,
@@ -94,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_evasion.json")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seeds, args.render_seeds = 5, 1
     start = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:

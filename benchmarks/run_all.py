@@ -28,6 +28,7 @@ BENCHES = {
     "bench_uvdar": True,
     "bench_tracking": True,
     "bench_escape": True,
+    "bench_evasion": True,
     "bench_obstacles": False,
     "bench_detector": True,
     "bench_sim": True,
@@ -106,12 +107,14 @@ def _obstacle_tables(obst: dict) -> list[str]:
         "as shipped add, beyond the thesis, the braking term, Kalman-filtered velocities, the "
         "back camera and `obstacle.slide_escape: 0.5` (an Active MAV within r_O of an obstacle "
         "slides along `v + 0.5 s F_E`, off the predator's path); \"thesis' slide\" takes the "
-        "last away. Contact: closer than the two radii (0.35 + 0.5 m to the predator, 0.7 m "
-        "between MAVs, 0.35 m to an obstacle).",
+        "last away. Every scenario as shipped flies the lateral escape (`escape.lateral`, beyond the "
+        "thesis; \"thesis' controller\" is (4.1)); the render runs fly (4.1). Contact: closer "
+        "than the two radii (0.35 + 0.5 m to the predator, 0.7 m between MAVs, 0.35 m to an "
+        "obstacle).",
     ]
     for label, seeds in (("model", obst["seeds"]), ("render", obst["render_seeds"])):
         sensing = ("Fitted UVDAR sensor model (states sharing for the `obstacles-states-*` scenarios)"
-                   if label == "model" else "Render sensing")
+                   if label == "model" else "Render sensing, the escape direction of (4.1)")
         lines += [
             "",
             f"{sensing}, {len(seeds)} seeds:",
@@ -174,6 +177,9 @@ def headline(out: Path) -> list[str]:
         rows.append(_row("closest approach to the predator, mean of the per-run minima, escape tables",
                          ">= 4 m in every table", f"{closest:.2f} m (Table {worst})", closest >= 4.0,
                          "bench_study"))
+    ev = _load(out, "bench_evasion")
+    if ev:
+        rows += _evasion_headline(ev["rows"])
     es = _load(out, "bench_escape")
     if es:
         change_at = {"states": 0.02, "model": 0.5, "render": 0.5}
@@ -213,6 +219,64 @@ def headline(out: Path) -> list[str]:
             "Each figure with a target, and whether this run meets it; speeds depend on the hour "
             "of this VM (the sections give ratios against a baseline run in the same process).", "",
             "| figure | target | measured | status | script |", "|---|---|---|---|---|", *rows, ""]
+
+
+def _evasion_headline(rows: list[dict]) -> list[str]:
+    """bench_evasion's figures: the lateral escape in the tables and worlds, and against (4.1)."""
+    lat = [r for r in rows if r["variant"] == "lateral"]
+    out = []
+    for what, sel, target in (
+        ("escape tables (states, model, render)", [r for r in lat if r["predator_speed"] is None
+                                                   and not r["scenario"].startswith("obstacles")], 3.0),
+        ("obstacle worlds", [r for r in lat if r["scenario"].startswith("obstacles")], 2.0),
+    ):
+        if not sel:
+            continue
+        low = min(sel, key=lambda r: r["closest_min"])
+        mean = min(sel, key=lambda r: r["closest_mean"])
+        ok = low["closest_min"] >= target and (target < 3.0 or mean["closest_mean"] >= 4.0)
+        goal = f">= {target:g} m every run" + (", mean >= 4 m" if target >= 3.0 else "")
+        out.append(_row(f"closest approach to the predator, lateral escape, {what}", goal,
+                        f"{low['closest_min']:.2f} m ({low['case']}), mean {mean['closest_mean']:.2f} m "
+                        f"({mean['case']})", ok, "bench_evasion"))
+    contacts = sum(r["mav_mav"] + r["mav_predator"] for r in lat if r["predator_speed"] is None)
+    out.append(_row("runs with a contact, lateral escape, tables and worlds", "0", str(contacts),
+                    contacts == 0, "bench_evasion"))
+    thesis = {r["case"]: r for r in rows if r["variant"] == "(4.1)"}
+    slower = [r["case"] for r in lat if r["t_r_mean"] is not None
+              and thesis[r["case"]]["t_r_mean"] is not None
+              and r["t_r_mean"] > thesis[r["case"]]["t_r_mean"] + 0.05]
+    splits = [r["case"] for r in lat if r["splits"] > thesis[r["case"]]["splits"]]
+    out.append(_row("t_r and group splits, lateral escape against (4.1)", "no worse in any row",
+                    f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(lat)} rows"
+                    + (f" ({', '.join(splits)})" if splits else ""), not slower and not splits,
+                    "bench_evasion"))
+    return out
+
+
+def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
+    lines = [
+        "## The escape direction: (4.1) against the lateral escape",
+        "",
+        f"`bench_evasion.py`, closed loop, seeds from {ev['seeds_from']} ({ev['seeds']} per row, "
+        f"{ev['render_seeds']} under render sensing): every escape table (states sharing for the six-MAV "
+        "tables, the UVDAR sensor model for the four-MAV ones, and render sensing), the obstacle worlds "
+        "and the all-see tables with a faster predator, each with (4.1) (`escape.lateral: null`) and the "
+        "lateral escape (`escape.lateral: {}`, `controller.params.LateralParams`), all else as shipped. "
+        "Closest: each run's closest approach of any MAV to the predator, the minimum over the runs and "
+        "the mean; contacts and splits count runs (splits: more than one group of r_B-linked MAVs).",
+        "",
+        "| case | sensing | direction | runs | closest [m] | mean closest [m] | t_r [s] (runs) "
+        "| MAV-MAV | MAV-predator | splits |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['case']} | {r['sensing']} | {r['variant']} | {r['runs']} | {r['closest_min']:.2f} | "
+        f"{r['closest_mean']:.2f} | {_f(r['t_r_mean'])} ({r['t_r_defined']}) | {r['mav_mav']} | "
+        f"{r['mav_predator']} | {r['splits']} |"
+        for r in ev["rows"]
+    ]
+    return lines + ["", f"![escape direction]({plots_prefix}bench_evasion.png)", ""]
 
 
 def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> str:
@@ -261,8 +325,9 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             lines += [
                 "",
                 f"The 4-MAV UVDAR tables again with full render sensing in the loop (their default: "
-                f"rendered UV frames decoded by the pipeline at 60 Hz), over "
-                f"{len(study['chapter5_render_seeds'])} seeds:",
+                f"rendered UV frames decoded by the pipeline at 60 Hz) and the escape direction of "
+                f"(4.1) (`escape.lateral: null`; the section on the escape direction has both under "
+                f"render sensing), over {len(study['chapter5_render_seeds'])} seeds:",
                 "",
             ]
             lines += _chapter5_table(study["chapter5_render"])
@@ -377,6 +442,10 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             for r in es["rows"]
         ]
         lines += ["", f"![escape reading]({plots_prefix}bench_escape.png)", ""]
+
+    ev = _load(out, "bench_evasion")
+    if ev:
+        lines += _evasion_section(ev, plots_prefix)
 
     uv = _load(out, "bench_uvdar")
     if uv:

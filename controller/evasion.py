@@ -102,34 +102,37 @@ def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
 
     ``velocity`` ``(N,3)`` is each agent's estimate of the predator's velocity, ``valid``
     ``(N,)`` where it holds; ``group_offset`` ``(N,3)`` the mean position of the agent's
-    neighbours relative to it (zero without neighbours), which decides the side. Rows
-    without a valid estimate, or with a predator slower than ``min_speed``, get (4.1)'s
-    ``-rel/||rel||``.
+    neighbours relative to it (zero without neighbours), which decides the side. The
+    geometry is that of the horizontal plane, the swarm's flight level: the vertical errors
+    of a UVDAR estimate do not steer it, and the directions it gives are horizontal. Rows
+    without a valid estimate, or with a predator slower than ``min_speed`` over the ground,
+    get (4.1)'s ``-rel/||rel||``.
     """
     away, _ = _unit(-rel)  # (4.1)
-    vel = np.broadcast_to(velocity[:, None, :], rel.shape)
+    flat = np.array([1.0, 1.0, 0.0])
+    q = -rel * flat  # the agent relative to the predator, horizontal
+    vel = np.broadcast_to((velocity * flat)[:, None, :], rel.shape)
     head, speed = _unit(vel)
-    q = -rel  # the agent relative to the predator
     along = np.einsum("nqi,nqi->nq", q, head)
     offset = q - along[..., None] * head
-    side = offset + 0.5 * group_offset[:, None, :]  # own offset and the neighbours' mean, alike
+    side = offset + 0.5 * (group_offset * flat)[:, None, :]  # own offset and the neighbours' mean, alike
     side = side - np.einsum("nqi,nqi->nq", side, head)[..., None] * head
     side_u, side_n = _unit(side)
     # On the line with a symmetric group: the left of the predator's heading, the same for all.
-    left, left_n = _unit(np.cross(np.array([0.0, 0.0, 1.0]), head))
-    left = np.where((left_n > 1e-6)[..., None], left, _unit(np.cross(np.array([1.0, 0.0, 0.0]), head))[0])
+    left = np.cross(np.array([0.0, 0.0, 1.0]), head)
     side_u = np.where((side_n > 1e-3)[..., None], side_u, left)
     cand = (np.cos(_ANGLES)[:, None, None, None] * head + np.sin(_ANGLES)[:, None, None, None] * side_u)
-    cand = np.concatenate([cand, away[None]], axis=0)  # (C,N,Q,3)
+    away_flat, _ = _unit(q)
+    cand = np.concatenate([cand, away_flat[None]], axis=0)  # (C,N,Q,3)
     w = params.prey_speed * cand - vel  # velocity of the agent relative to the predator
     w2 = np.einsum("cnqi,cnqi->cnq", w, w)
     qw = np.einsum("nqi,cnqi->cnq", q, w)
     closing = qw < 0
     s = np.where(closing, qw / np.maximum(w2, 1e-12), 0.0)
     closest = np.linalg.norm(q - s[..., None] * w, axis=-1)  # the straight-line closest approach
-    score = closest + _TIE * np.einsum("cnqi,nqi->cnq", cand, away)
+    score = closest + _TIE * np.einsum("cnqi,nqi->cnq", cand, away_flat)
     best = np.argmax(score, axis=0)  # (N,Q)
     n_idx, q_idx = np.indices(best.shape)
     out = cand[best, n_idx, q_idx]
-    use = (valid[:, None] & (speed >= params.min_speed))[..., None]
+    use = (valid[:, None] & (speed >= params.min_speed) & (np.linalg.norm(out, axis=-1) > 0.5))[..., None]
     return np.where(use, out, away)

@@ -36,13 +36,12 @@ predator:
 # at 10 Hz are noise of metres per second that the term would brake on (render sensing filters
 # its own). `params_override: {braking: null}` and `tracking: none` fly the thesis' controller.
 tracking: kalman
-# Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
-# the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
-# along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
+# The escape direction of (4.1): here the one MAV that sees the predator is the corner farthest
+# from it, and the closest approach is that of MAVs that do not see it and follow their
+# neighbours; the lateral escape (controller.params.LateralParams, `escape: {lateral: {}}`)
+# leaves it as it is and splits the swarm in more runs (benchmarks/bench_evasion.py).
 params_override:
   braking: {}
-  escape:
-    lateral: {}
 # Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side
 # fisheyes leave a 13 deg wedge ahead and behind where neither images a MAV: a head-on pass
 # inside it met at 0.6 m in render sensing (A.1 seed 5; benchmarks/discussion.md).

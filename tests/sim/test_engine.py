@@ -258,3 +258,21 @@ def test_an_active_mav_slides_off_the_predators_path_along_the_house():
     assert caught["collisions"]["mav_predator"] == 1
     assert slid["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
     assert slid["min_dist_predator"] > caught["min_dist_predator"] + 0.2
+
+
+@pytest.mark.parametrize("name", ["six-states-one-comm", "four-uvdar-all-nocomm"])
+def test_the_lateral_escape_keeps_the_swarm_off_the_predators_path(name):
+    """Tables 5.3 and 5.6 (the UVDAR one with its sensor model), one seed each, as shipped
+    (the lateral escape) and with (4.1)."""
+    data = yaml.safe_load((BUILTIN_DIR / f"{name}.yaml").read_text())
+    data["duration"] = 25.0
+    if "uvdar" in name:
+        data["sensing"] = "model"
+    runs = {}
+    for direction, lateral in (("(4.1)", None), ("lateral", {})):
+        data["params_override"]["escape"] = {**data["params_override"].get("escape", {}), "lateral": lateral}
+        runs[direction] = compute(Simulation(parse(data), seed=7).run())
+    lat, thesis = runs["lateral"], runs["(4.1)"]
+    assert lat["min_dist_predator"] >= 3.0 and lat["min_dist_predator"] > thesis["min_dist_predator"] + 0.3
+    assert lat["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    assert lat["t_r"] == thesis["t_r"]  # the direction changes where the MAVs go, not when
