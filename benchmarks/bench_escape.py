@@ -60,7 +60,8 @@ def tests_for(sensing: str) -> list[tuple[str, float, dict]]:
 def one_run(job: tuple) -> dict:
     scenario, escape, sensing, seed, hover = job
     data = yaml.safe_load((BUILTIN_DIR / f"{scenario}.yaml").read_text())
-    data.setdefault("params_override", {})["escape"] = escape
+    over = data.setdefault("params_override", {})
+    over["escape"] = {**(over.get("escape") or {}), **escape}  # the rest as shipped (escape.lateral)
     if sensing is not None:
         data["sensing"] = sensing
     if hover:  # the table's swarm without its predator

@@ -221,14 +221,23 @@ def headline(out: Path) -> list[str]:
             "| figure | target | measured | status | script |", "|---|---|---|---|---|", *rows, ""]
 
 
+def _shipped(scenario: str) -> str:
+    """The escape direction a built-in scenario flies as shipped."""
+    from sim.scenario import load_sim_scenario
+
+    return "lateral" if load_sim_scenario(scenario).params.escape.lateral is not None else "(4.1)"
+
+
 def _evasion_headline(rows: list[dict]) -> list[str]:
-    """bench_evasion's figures: the lateral escape in the tables and worlds, and against (4.1)."""
-    lat = [r for r in rows if r["variant"] == "lateral"]
+    """bench_evasion's figures: the scenarios as shipped (each with the direction it flies) in the
+    tables and worlds, and the lateral escape against (4.1) where it is shipped."""
+    ship = {s: _shipped(s) for s in {r["scenario"] for r in rows}}
+    shipped = [r for r in rows if r["variant"] == ship[r["scenario"]] and r["predator_speed"] is None]
     out = []
     for what, sel, target in (
-        ("escape tables (states, model, render)", [r for r in lat if r["predator_speed"] is None
-                                                   and not r["scenario"].startswith("obstacles")], 3.0),
-        ("obstacle worlds", [r for r in lat if r["scenario"].startswith("obstacles")], 2.0),
+        ("escape tables (states, model, render)",
+         [r for r in shipped if not r["scenario"].startswith("obstacles")], 3.0),
+        ("obstacle worlds", [r for r in shipped if r["scenario"].startswith("obstacles")], 2.0),
     ):
         if not sel:
             continue
@@ -236,18 +245,22 @@ def _evasion_headline(rows: list[dict]) -> list[str]:
         mean = min(sel, key=lambda r: r["closest_mean"])
         ok = low["closest_min"] >= target and (target < 3.0 or mean["closest_mean"] >= 4.0)
         goal = f">= {target:g} m every run" + (", mean >= 4 m" if target >= 3.0 else "")
-        out.append(_row(f"closest approach to the predator, lateral escape, {what}", goal,
-                        f"{low['closest_min']:.2f} m ({low['case']}), mean {mean['closest_mean']:.2f} m "
-                        f"({mean['case']})", ok, "bench_evasion"))
-    contacts = sum(r["mav_mav"] + r["mav_predator"] for r in lat if r["predator_speed"] is None)
-    out.append(_row("runs with a contact, lateral escape, tables and worlds", "0", str(contacts),
+        out.append(_row(f"closest approach to the predator as shipped, {what}", goal,
+                        f"{low['closest_min']:.2f} m ({low['case']}, {low['variant']}), mean "
+                        f"{mean['closest_mean']:.2f} m ({mean['case']})", ok, "bench_evasion"))
+    hit = [r for r in shipped if r["mav_mav"] + r["mav_predator"]]
+    contacts = sum(r["mav_mav"] + r["mav_predator"] for r in hit)
+    out.append(_row("runs with a contact as shipped, tables and worlds (bench_evasion's seeds)", "0",
+                    f"{contacts}" + (f" ({', '.join(r['case'] for r in hit)})" if hit else ""),
                     contacts == 0, "bench_evasion"))
     thesis = {r["case"]: r for r in rows if r["variant"] == "(4.1)"}
+    lat = [r for r in rows if r["variant"] == "lateral" and ship[r["scenario"]] == "lateral"]
     slower = [r["case"] for r in lat if r["t_r_mean"] is not None
               and thesis[r["case"]]["t_r_mean"] is not None
               and r["t_r_mean"] > thesis[r["case"]]["t_r_mean"] + 0.05]
     splits = [r["case"] for r in lat if r["splits"] > thesis[r["case"]]["splits"]]
-    out.append(_row("t_r and group splits, lateral escape against (4.1)", "no worse in any row",
+    out.append(_row("t_r and group splits, lateral escape against (4.1), where shipped",
+                    "no worse in any row",
                     f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(lat)} rows"
                     + (f" ({', '.join(splits)})" if splits else ""), not slower and not splits,
                     "bench_evasion"))
@@ -270,8 +283,14 @@ def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
         "| MAV-MAV | MAV-predator | splits |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    ship = {s: _shipped(s) for s in {r["scenario"] for r in ev["rows"]}}
+
+    def direction(r: dict) -> str:
+        shipped = r["predator_speed"] is None and r["variant"] == ship[r["scenario"]]
+        return r["variant"] + (" (shipped)" if shipped else "")
+
     lines += [
-        f"| {r['case']} | {r['sensing']} | {r['variant']} | {r['runs']} | {r['closest_min']:.2f} | "
+        f"| {r['case']} | {r['sensing']} | {direction(r)} | {r['runs']} | {r['closest_min']:.2f} | "
         f"{r['closest_mean']:.2f} | {_f(r['t_r_mean'])} ({r['t_r_defined']}) | {r['mav_mav']} | "
         f"{r['mav_predator']} | {r['splits']} |"
         for r in ev["rows"]
