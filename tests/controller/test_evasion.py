@@ -127,3 +127,38 @@ def test_lateral_parameters_are_checked():
     with pytest.raises(ValueError, match="hold"):
         SwarmParams.from_dict({"escape": {"lateral": {"hold": -1.0}}},
                               base=SwarmParams.preset("gazebo-6-states"))
+
+
+def test_the_vectorised_filter_is_filterpys_constant_velocity_filter():
+    """PredatorTrack against plain filterpy, one axis at a time, with missed measurements."""
+    from filterpy.common import Q_continuous_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.05, 0.2, 40))
+    seen = rng.random(40) > 0.25
+    seen[0] = True
+    z = np.array([2.0, -1.0, 0.3]) * times[:, None] + rng.normal(0, 0.4, (40, 3))
+    track = evasion.PredatorTrack.empty(1)
+    kfs = []
+    for k, t in enumerate(times):
+        track = evasion.track_step(track, z[k][None], np.array([seen[k]]), t, P)
+        if k == 0:
+            for axis in range(3):
+                kf = KalmanFilter(dim_x=2, dim_z=1)
+                kf.x = np.array([z[0, axis], 0.0])
+                kf.P = np.diag([P.position_std**2, (3.0 * P.velocity_std) ** 2])
+                kf.H = np.array([[1.0, 0.0]])
+                kf.R = np.array([[P.position_std**2]])
+                kfs.append(kf)
+        else:
+            dt = t - times[k - 1]
+            for axis, kf in enumerate(kfs):
+                kf.F = np.array([[1.0, dt], [0.0, 1.0]])
+                kf.Q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=P.accel_std**2)
+                kf.predict()  # x = F x, P = F P F' + Q
+                if seen[k]:
+                    kf.update(z[k, axis])
+        np.testing.assert_allclose(track.x[0], [kf.x[0] for kf in kfs], atol=1e-9)
+        np.testing.assert_allclose(track.v[0], [kf.x[1] for kf in kfs], atol=1e-9)
+        np.testing.assert_allclose(track.P[0], kfs[0].P, atol=1e-9)
