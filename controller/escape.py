@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from controller import evasion, forces
 from controller.change import ChangeState, change_step
 from controller.obstacles import nearest_per_cluster
-from controller.params import ChangeParams, LateralParams, PassiveTrigger, SwarmParams
+from controller.params import ChangeParams, PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 
@@ -319,14 +319,12 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
         assert params.escape is not None
         rel = predators_world - obs.own.position
         lateral = params.escape.lateral
-        if lateral is None or track is None:
-            f_e = forces.escape(rel, params.escape.force)
-        else:  # beyond the thesis: (4.1)'s gain along the direction of LateralParams
+        away = None  # (4.1)
+        if lateral is not None and track is not None:  # beyond the thesis: LateralParams' direction
             vel, ok = track.velocity(lateral)
             group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
             away = evasion.escape_directions(rel[None], vel, ok, group, lateral)[0]
-            eps = forces.escape_gain(np.linalg.norm(rel, axis=1), params.escape.force)
-            f_e = (eps[:, None] * away).sum(axis=0) / len(rel)
+        f_e = forces.escape(rel, params.escape.force, away)
     f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
            if params.obstacle is not None else zero)
     f_f = zero
@@ -355,23 +353,6 @@ def desired_position(own: AgentState, force: ArrayLike, dt: float,
     v_new = own.velocity + a * dt  # (2.29), k_vv = 1, k_va = 1
     p_new = own.position + own.velocity * dt + 0.5 * k_pa * a * dt**2  # (2.32)
     return p_new, v_new
-
-
-def _track_predator(track: evasion.PredatorTrack | None, obs: Observation, t: float,
-                    params: LateralParams, communication: bool) -> evasion.PredatorTrack:
-    """One step of the agent's predator filter (controller.evasion): the nearest predator it
-    sees, else (with communication) the nearest one reported to it."""
-    own = obs.own.position
-    z, has = evasion.nearest(obs.predators[None], np.ones((1, len(obs.predators)), dtype=bool))
-    z = z + own
-    if communication and not has[0]:
-        reported = [m.predators for m in obs.messages if m.mode is EscapeMode.ACTIVE and len(m.predators)]
-        if reported:
-            rep = np.concatenate(reported) - own
-            z, has = evasion.nearest(rep[None], np.ones((1, len(rep)), dtype=bool))
-            z = z + own
-    return evasion.track_step(track if track is not None else evasion.PredatorTrack.empty(1), z, has, t,
-                              params)
 
 
 class EscapeController:
@@ -407,8 +388,13 @@ class EscapeController:
                           None if velocity_ref is None else np.asarray(velocity_ref, float).reshape(3))
         lateral = self.params.escape.lateral if self.params.escape is not None else None
         if lateral is not None:
-            self.memory = replace(self.memory, predator_track=_track_predator(
-                self.memory.predator_track, obs, t, lateral, self.communication))
+            reported = [m.predators for m in obs.messages
+                        if self.communication and m.mode is EscapeMode.ACTIVE and len(m.predators)]
+            rep = np.concatenate(reported) if reported else np.zeros((0, 3))
+            self.memory = replace(self.memory, predator_track=evasion.observe(
+                self.memory.predator_track, own.position[None], obs.predators[None],
+                np.ones((1, len(obs.predators)), dtype=bool), rep[None], np.ones((1, len(rep)), dtype=bool),
+                t, lateral))
         if self.params.has_escape:
             self.memory, predators_world = next_mode(self.memory, obs, t, self.params,
                                                      self.communication)

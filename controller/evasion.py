@@ -82,6 +82,18 @@ def track_step(track: PredatorTrack, z: Vec, has: Mask, t: float, params: Latera
     return PredatorTrack(x, v, P, np.full(len(x), float(t)), t_seen, alive)
 
 
+def observe(track: PredatorTrack | None, position: Vec, seen: Vec, seen_mask: Mask, reported: Vec,
+            reported_mask: Mask, t: float, params: LateralParams) -> PredatorTrack:
+    """One step of every agent's filter: the nearest predator it sees, ``seen`` ``(N,Q,3)``
+    relative to its ``position`` ``(N,3)``, else the nearest one reported to it, ``reported``
+    ``(N,R,3)`` in the world frame (empty without communication)."""
+    own, has = nearest(seen, seen_mask)
+    rep, has_rep = nearest(reported - position[:, None, :], reported_mask)
+    z = np.where(has[:, None], own, rep) + position
+    return track_step(track if track is not None else PredatorTrack.empty(len(position)), z, has | has_rep,
+                      t, params)
+
+
 def nearest(rel: Vec, mask: Mask) -> tuple[Vec, Mask]:
     """Per row, the nearest masked entry of ``rel`` ``(N,Q,3)`` and whether there is one."""
     if rel.shape[1] == 0:
@@ -134,5 +146,5 @@ def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
     best = np.argmax(score, axis=0)  # (N,Q)
     n_idx, q_idx = np.indices(best.shape)
     out = cand[best, n_idx, q_idx]
-    use = (valid[:, None] & (speed >= params.min_speed) & (np.linalg.norm(out, axis=-1) > 0.5))[..., None]
+    use = (valid[:, None] & (speed >= params.min_speed))[..., None]
     return np.where(use, out, away)

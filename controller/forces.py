@@ -181,14 +181,16 @@ def escape_gain(distance: ArrayLike, p: EscapeForceParams) -> Vec:
     return _inverse_sqrt_gain(p.k_e, p2, p.d_e2)  # (4.2)
 
 
-def escape(rel_predators: ArrayLike, p: EscapeForceParams) -> Vec:
-    """Escape force F_E (4.1): away from the ``(n,3)`` predators' relative positions."""
+def escape(rel_predators: ArrayLike, p: EscapeForceParams, directions: Vec | None = None) -> Vec:
+    """Escape force F_E (4.1): away from the ``(n,3)`` predators' relative positions, or along
+    the unit ``directions`` ``(n,3)`` with the same gains (4.2) (controller.evasion)."""
     pts = as_points(rel_predators, "rel_predators")
     if len(pts) == 0:
         return np.zeros(3)
     norms, units = unit_vectors(pts)
     eps = escape_gain(norms, p)
-    return -(eps[:, None] * units).sum(axis=0) / len(pts)  # (4.1)
+    away = -units if directions is None else directions
+    return (eps[:, None] * away).sum(axis=0) / len(pts)  # (4.1)
 
 
 def braking_curve(distance: ArrayLike, a: float, p: float) -> Vec:

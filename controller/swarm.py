@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from controller import evasion, forces
 from controller.change import ChangeState, change_step
 from controller.escape import MAX_REPORTED, EscapeMode
-from controller.params import ChangeParams, LateralParams, PassiveTrigger, SwarmParams
+from controller.params import ChangeParams, PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -237,21 +237,6 @@ def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: Ch
     return change_step(flat[src], found, u, dt, params)
 
 
-def _track_predator(track: evasion.PredatorTrack | None, obs: SwarmObservation, t: float,
-                    params: LateralParams, communication: bool) -> evasion.PredatorTrack:
-    """One step of every agent's predator filter (controller.evasion): the nearest predator it
-    sees, else (with communication) the nearest one reported to it."""
-    n = len(obs.position)
-    own, has = evasion.nearest(obs.predators.values, obs.predators.mask)
-    z = own + obs.position
-    if communication:
-        rep, has_rep = evasion.nearest(obs.reported.values - obs.position[:, None, :], obs.reported.mask)
-        z = np.where(has[:, None], z, rep + obs.position)
-        has = has | has_rep
-    return evasion.track_step(track if track is not None else evasion.PredatorTrack.empty(n), z, has, t,
-                              params)
-
-
 class SwarmController:
     """``EscapeController`` for N agents at once (same decisions, vectorised)."""
 
@@ -422,8 +407,10 @@ class SwarmController:
             raise ValueError(f"control step at t={t} s is earlier than the last one ({t_prev} s)")
         lateral = self.params.escape.lateral if self.params.escape is not None else None
         if lateral is not None:
-            self.memory.predator_track = _track_predator(self.memory.predator_track, obs, t, lateral,
-                                                         self.communication)
+            reported = obs.reported if self.communication else Padded.empty(self.n)
+            self.memory.predator_track = evasion.observe(
+                self.memory.predator_track, obs.position, obs.predators.values, obs.predators.mask,
+                reported.values, reported.mask, t, lateral)
         if self.params.has_escape and escape_enabled:
             predators = self._transition(obs, t)
         else:
