@@ -272,6 +272,109 @@ class NeighbourTracker:
         return TrackEstimate(np.asarray(ids, dtype=np.int64), pos, vel, pcov, vcov)
 
 
+class PairTracker:
+    """``NeighbourTracker``'s constant-velocity filters of every observer at once, for
+    measurements whose covariance is isotropic (``variance`` times the identity) and that
+    arrive in time order: the sensing of a whole swarm in one vectorised step.
+
+    With an isotropic measurement noise, F, Q and H of the constant-velocity model act on
+    each axis alike, so a track's covariance stays ``P1`` (2x2, position and velocity of one
+    axis) times the identity of 3 and the filter is three identical scalar-position filters:
+    the same predictions, updates (Joseph form), gate and drops as one filterpy
+    ``KalmanFilter`` per track (``tests/controller/test_tracking.py`` holds them equal).
+    Tracks are keyed by (observer, neighbour id).
+    """
+
+    def __init__(self, params: TrackerParams | None = None) -> None:
+        self.params = params or TrackerParams()
+        if self.params.model is not MotionModel.CONSTANT_VELOCITY:
+            raise ValueError("PairTracker filters the constant-velocity model only")
+        self.keys = np.zeros(0, np.int64)  # sorted observer * 2^32 + id
+        self.x = np.zeros((0, 6))  # world position and velocity
+        self.P = np.zeros((0, 2, 2))  # per-axis covariance of (position, velocity)
+        self.t = np.zeros(0)  # s, time of x
+        self.t_update = np.zeros(0)  # s, last accepted measurement
+
+    @staticmethod
+    def _key(observer: NDArray[np.int64], ids: NDArray[np.int64]) -> NDArray[np.int64]:
+        return np.asarray(observer, np.int64) * (1 << 32) + np.asarray(ids, np.int64)
+
+    def _find(self, key: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        idx = np.searchsorted(self.keys, key)
+        found = idx < len(self.keys)
+        found[found] = self.keys[idx[found]] == key[found]
+        return idx, found
+
+    def update(self, t: float, observer: ArrayLike, ids: ArrayLike, positions: ArrayLike,
+               variances: ArrayLike) -> None:
+        """Fuse positions ``(m,3)`` m of the neighbours ``ids`` ``(m,)`` seen by ``observer``
+        ``(m,)`` at ``t`` (s), each with covariance ``variances`` ``(m,)`` m^2 times the
+        identity; a new (observer, id) starts a track. Each pair at most once per call."""
+        key = self._key(np.asarray(observer).reshape(-1), np.asarray(ids).reshape(-1))
+        z = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        var = np.asarray(variances, dtype=np.float64).reshape(-1)
+        if not (len(key) == len(z) == len(var)):
+            raise ValueError("observer, ids, positions and variances must have the same length")
+        if not (np.all(np.isfinite(z)) and np.all(var > 0)):
+            raise ValueError("positions must be finite and variances positive")
+        idx, found = self._find(key)
+        k = idx[found]
+        if len(k):
+            if np.any(self.t[k] > t):
+                raise ValueError(f"PairTracker.update at t={t} s is earlier than a track's time")
+            x, P = self.x[k], self.P[k]
+            dt = t - self.t[k]
+            # Prediction (Track.predict_to): F1 = [[1, dt], [0, 1]], Q1 = q [[dt^3/3, dt^2/2], [dt^2/2, dt]].
+            x = np.concatenate([x[:, :3] + dt[:, None] * x[:, 3:], x[:, 3:]], axis=1)
+            p00 = P[:, 0, 0] + 2 * dt * P[:, 0, 1] + dt**2 * P[:, 1, 1]
+            p01 = P[:, 0, 1] + dt * P[:, 1, 1]
+            q = self.params.q
+            P = np.stack([np.stack([p00 + q * dt**3 / 3, p01 + q * dt**2 / 2], axis=1),
+                          np.stack([p01 + q * dt**2 / 2, P[:, 1, 1] + q * dt], axis=1)], axis=1)
+            r = var[found]
+            y = z[found] - x[:, :3]  # innovation
+            s = P[:, 0, 0] + r  # S = H P H' + R, per axis
+            d2 = np.einsum("ki,ki->k", y, y) / s
+            ok = d2 <= self.params.gate if self.params.gate is not None else np.ones(len(k), bool)
+            gain = P[:, :, 0] / s[:, None]  # K = P H' S^-1, (k, 2)
+            # Joseph form (I - K H) P (I - K H)' + K R K', I - K H = [[1 - K0, 0], [-K1, 1]].
+            a = np.zeros_like(P)
+            a[:, 0, 0], a[:, 1, 0], a[:, 1, 1] = 1 - gain[:, 0], -gain[:, 1], 1.0
+            P_new = a @ P @ np.swapaxes(a, 1, 2) + r[:, None, None] * gain[:, :, None] * gain[:, None, :]
+            x_new = np.concatenate([x[:, :3] + gain[:, :1] * y, x[:, 3:] + gain[:, 1:] * y], axis=1)
+            self.x[k] = np.where(ok[:, None], x_new, x)
+            self.P[k] = np.where(ok[:, None, None], P_new, P)
+            self.t[k] = t
+            self.t_update[k] = np.where(ok, t, self.t_update[k])
+        new = ~found
+        if new.any():
+            n_new = int(new.sum())
+            P0 = np.zeros((n_new, 2, 2))
+            P0[:, 0, 0], P0[:, 1, 1] = var[new], self.params.initial_velocity_std**2
+            keys = np.concatenate([self.keys, key[new]])
+            order = np.argsort(keys, kind="stable")
+            self.keys = keys[order]
+            self.x = np.concatenate([self.x, np.hstack([z[new], np.zeros((n_new, 3))])])[order]
+            self.P = np.concatenate([self.P, P0])[order]
+            self.t = np.concatenate([self.t, np.full(n_new, t)])[order]
+            self.t_update = np.concatenate([self.t_update, np.full(n_new, t)])[order]
+
+    def estimate(self, t: float, observer: ArrayLike, ids: ArrayLike) -> tuple[Vec, Vec, NDArray[np.bool_]]:
+        """Predicted positions ``(m,3)`` m and velocities ``(m,3)`` m/s at ``t`` of the pairs
+        asked for, and whether each has a live track ``(m,)``; tracks silent for ``max_age``
+        are dropped first (``NeighbourTracker.estimate``)."""
+        live = t - self.t_update <= self.params.max_age
+        if not live.all():
+            self.keys, self.x, self.P = self.keys[live], self.x[live], self.P[live]
+            self.t, self.t_update = self.t[live], self.t_update[live]
+        idx, found = self._find(self._key(np.asarray(observer).reshape(-1), np.asarray(ids).reshape(-1)))
+        pos, vel = np.zeros((len(idx), 3)), np.zeros((len(idx), 3))
+        k = idx[found]
+        vel[found] = self.x[k, 3:]
+        pos[found] = self.x[k, :3] + np.maximum(t - self.t[k], 0.0)[:, None] * vel[found]
+        return pos, vel, found
+
+
 def finite_difference_velocity(t: ArrayLike, positions: ArrayLike) -> Vec:
     """The thesis' velocity from two successive positions (3.5), per step: ``(m-1, 3)`` m/s."""
     tt = np.asarray(t, dtype=np.float64)

@@ -19,7 +19,7 @@ from scipy.spatial.distance import cdist
 from controller.escape import ObstacleClustering
 from controller.obstacles import nearest_per_cluster
 from controller.swarm import ACTIVE, Padded, SwarmDecision, SwarmObservation
-from controller.tracking import NeighbourTracker
+from controller.tracking import PairTracker
 from sim import world as wl
 from sim.comm import Channel
 from sim.dynamics import PointMasses
@@ -80,7 +80,8 @@ class StatesSharing:
         self._slot_ids: NDArray[np.int64] | None = None  # fixed neighbour slots of small swarms
         self.last_decision: SwarmDecision | None = None
         self.dropouts = [(d.mav, d.start, d.end) for d in sc.spec.faults.dropouts]
-        self.trackers = [NeighbourTracker() for _ in range(n)] if sc.spec.tracking == "kalman" else None
+        # ``tracking: kalman``: one constant-velocity filter per (MAV, neighbour), all at once
+        self.trackers = PairTracker() if sc.spec.tracking == "kalman" else None
         self.lidar = wl.Lidar2D(step_deg=sc.spec.lidar_step_deg, max_range=sc.spec.lidar_range)
         self.clustering = ObstacleClustering() if sc.spec.cluster_obstacles else None
 
@@ -181,17 +182,13 @@ class StatesSharing:
     def _track(self, t: float, ids: NDArray[np.int64], sent_p: Vec, gps: Vec) -> tuple[Vec, Vec]:
         rel = np.zeros(ids.shape + (3,))
         vel = np.zeros(ids.shape + (3,))
-        cov = np.eye(3) * max(self.sc.spec.gps_noise, 1e-3) ** 2
-        for i, tracker in enumerate(self.trackers):
-            seen = ids[i][ids[i] >= 0]
-            if len(seen):
-                tracker.update(t, seen, sent_p[seen], np.broadcast_to(cov, (len(seen), 3, 3)))
-            est = tracker.estimate(t)
-            lookup = {int(j): k for k, j in enumerate(est.ids)}
-            for col, j in enumerate(ids[i]):
-                if j >= 0 and int(j) in lookup:
-                    rel[i, col] = est.position[lookup[int(j)]] - gps[i]
-                    vel[i, col] = est.velocity[lookup[int(j)]]
+        obs_i, col = np.nonzero(ids >= 0)
+        nbr = ids[obs_i, col]
+        var = np.full(len(nbr), max(self.sc.spec.gps_noise, 1e-3) ** 2)
+        self.trackers.update(t, obs_i, nbr, sent_p[nbr], var)
+        pos, v, found = self.trackers.estimate(t, obs_i, nbr)
+        rel[obs_i[found], col[found]] = pos[found] - gps[obs_i[found]]
+        vel[obs_i[found], col[found]] = v[found]
         return rel, vel
 
     def _reported(self, t: float, state: WorldState, dist: Vec, idx: NDArray[np.int64], valid) -> Padded:

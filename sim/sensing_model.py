@@ -110,8 +110,12 @@ class UvdarModelSensing(StatesSharing):
             # Lines of sight to the near side of each target (its own hub does not hide it).
             toward = p[obs_i] - tgt_pos
             near_side = tgt_pos + toward * (0.3 / np.maximum(np.linalg.norm(toward, axis=1), 0.3))[:, None]
-            hub_hidden = occlusion.blocked_by_spheres(
-                p[obs_i], near_side, np.broadcast_to(p[None], (len(obs_i), n, 3)), HUB_RADIUS)
+            # What can hide a target is nearer than it, so among the observer's candidates
+            # (sorted by distance, cut at the most any observer has in range; far beyond: none).
+            order = np.argsort(dist, axis=1)[:, :max(int(np.isfinite(dist).sum(axis=1).max()), 1)]
+            near_idx = np.take_along_axis(idx, order, axis=1)
+            centres = np.vstack([p, np.full((1, 3), 1e9)])[np.minimum(near_idx, n)]  # index n: none
+            hub_hidden = occlusion.blocked_by_spheres(p[obs_i], near_side, centres[obs_i], HUB_RADIUS)
             seen &= ~hub_hidden & self.model.detected(dist.ravel()[flat], self.rng)
             v = valid.ravel().copy()
             v[flat] = seen
@@ -150,17 +154,12 @@ class UvdarModelSensing(StatesSharing):
         world = rel + own[:, None, :]
         vel = np.zeros(ids.shape + (3,))
         if self.trackers is not None:
-            for i, tracker in enumerate(self.trackers):
-                cols = np.nonzero(ids[i] >= 0)[0]
-                if len(cols):
-                    r = np.linalg.norm(rel[i, cols], axis=1)
-                    sd = self.model.range_std[0] + self.model.range_std[1] * r
-                    cov = (np.maximum(sd, r * self.model.bearing_std) ** 2)[:, None, None] * np.eye(3)
-                    tracker.update(t, ids[i, cols], world[i, cols], cov)
-                est = tracker.estimate(t)
-                lookup = {int(j): k for k, j in enumerate(est.ids)}
-                for col in cols:
-                    vel[i, col] = est.velocity[lookup[int(ids[i, col])]]
+            obs_i, col = np.nonzero(ids >= 0)
+            r = np.linalg.norm(rel[obs_i, col], axis=1)
+            sd = self.model.range_std[0] + self.model.range_std[1] * r
+            self.trackers.update(t, obs_i, ids[obs_i, col], world[obs_i, col],
+                                 np.maximum(sd, r * self.model.bearing_std) ** 2)
+            vel[obs_i, col] = self.trackers.estimate(t, obs_i, ids[obs_i, col])[1]
             return vel
         new: dict[tuple[int, int], tuple[float, Vec]] = {}
         for i, j in zip(*np.nonzero(ids >= 0)):

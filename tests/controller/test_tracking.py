@@ -10,6 +10,7 @@ from filterpy.kalman import KalmanFilter
 from controller.tracking import (
     MotionModel,
     NeighbourTracker,
+    PairTracker,
     TrackerParams,
     finite_difference_velocity,
     predict,
@@ -146,3 +147,57 @@ def test_estimates_feed_the_controller_as_neighbours():
     nb = tracker.estimate(0.0).to_neighbours([1.0, 0.0, 5.0])
     np.testing.assert_array_equal(nb.ids, [4, 9])
     np.testing.assert_allclose(nb.rel_pos, [[9.0, 0, 0], [-1.0, 3.0, 0]])
+
+
+def test_pair_tracker_equals_one_neighbour_tracker_per_observer():
+    """PairTracker (every observer at once, isotropic noise) against NeighbourTracker's filterpy
+    filters: neighbours missing from steps, a changing noise, gated outliers and lost tracks."""
+    rng = np.random.default_rng(3)
+    n_obs, n_ids = 4, 6
+    params = TrackerParams(max_age=0.35)
+    pairs = PairTracker(params)
+    singles = [NeighbourTracker(params) for _ in range(n_obs)]
+    truth = rng.normal(0, 5, (n_ids, 3))
+    speed = rng.normal(0, 1.5, (n_ids, 3))
+    rejected = lost = 0
+    for k in range(60):
+        t = 0.1 * k + (0.03 if k % 7 == 0 else 0.0)  # uneven steps
+        obs, ids, z, var = [], [], [], []
+        for i in range(n_obs):
+            for j in range(n_ids):
+                if rng.random() < 0.25 or (j == 5 and 20 <= k < 30):  # misses; id 5 gone for 1 s
+                    continue
+                sd = 0.2 + 0.05 * j
+                pos = truth[j] + speed[j] * t + rng.normal(0, sd, 3)
+                if rng.random() < 0.03:
+                    pos = pos + 30.0  # an outlier for the gate
+                obs.append(i), ids.append(j), z.append(pos), var.append(sd**2)
+        obs, ids, z, var = map(np.asarray, (obs, ids, z, var))
+        pairs.update(t, obs, ids, z, var)
+        for i in range(n_obs):
+            m = obs == i
+            singles[i].update(t, ids[m], z[m], var[m][:, None, None] * np.eye(3))
+        ask_obs, ask_ids = np.repeat(np.arange(n_obs), n_ids), np.tile(np.arange(n_ids), n_obs)
+        pos, vel, found = pairs.estimate(t, ask_obs, ask_ids)
+        for i in range(n_obs):
+            est = singles[i].estimate(t)
+            rows = ask_obs == i
+            assert set(ask_ids[rows][found[rows]]) == set(est.ids.tolist())
+            for j, p, v in zip(ask_ids[rows][found[rows]], pos[rows][found[rows]], vel[rows][found[rows]]):
+                k_est = int(np.nonzero(est.ids == j)[0][0])
+                np.testing.assert_allclose(p, est.position[k_est], atol=1e-9)
+                np.testing.assert_allclose(v, est.velocity[k_est], atol=1e-9)
+        rejected = sum(tr.n_rejected for s in singles for tr in s.tracks.values())
+        lost += int((~found[ask_ids == 5]).sum())
+    assert rejected > 0 and lost > 0  # the gate and the drop were exercised
+
+
+def test_pair_tracker_rejects_what_it_cannot_filter():
+    with pytest.raises(ValueError, match="constant-velocity"):
+        PairTracker(TrackerParams(model=MotionModel.CONSTANT_ACCELERATION))
+    tracker = PairTracker()
+    with pytest.raises(ValueError, match="variances"):
+        tracker.update(0.0, [0], [1], np.zeros((1, 3)), [0.0])
+    tracker.update(1.0, [0], [1], np.zeros((1, 3)), [1.0])
+    with pytest.raises(ValueError, match="earlier"):
+        tracker.update(0.5, [0], [1], np.zeros((1, 3)), [1.0])
