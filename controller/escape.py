@@ -196,6 +196,11 @@ def _change_memory(memory: EscapeMemory, nb: Neighbours, own_velocity: Vec, t: f
     return {i: new[k] for k, i in enumerate(ids)}
 
 
+def _k(params: SwarmParams) -> int | None:
+    """The topological neighbourhood's k (``NeighbourhoodParams``), None for the thesis' r_B."""
+    return params.neighbourhood.k if params.neighbourhood is not None else None
+
+
 def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams,
                       change: dict[int, ChangeState]) -> bool:
     """Section 4.4.2: does a neighbour's behaviour reveal a predator?
@@ -206,7 +211,7 @@ def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams,
     """
     esc = params.escape
     assert esc is not None
-    near = forces.neighbourhood(nb.rel_pos, params.r_b)
+    near = forces.neighbourhood(nb.rel_pos, params.r_b, _k(params))
     if esc.change is not None and any(  # beyond the thesis: besides the trigger (ChangeParams)
             near[i] and change[int(nid)].g > esc.change.threshold for i, nid in enumerate(nb.ids)):
         return True
@@ -302,12 +307,13 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
                 track: evasion.PredatorTrack | None = None) -> ForceBreakdown:
     """The Total force of a mode: (2.26) Normal, (4.4) Active, (4.7) Passive.
 
-    Only neighbours within r_B count (section 2.1). With ``clustering`` the obstacle
+    Only neighbours within r_B count (section 2.1), with ``params.neighbourhood`` only the k
+    nearest of them. With ``clustering`` the obstacle
     points are first reduced to the nearest point of each obstacle (beyond the thesis).
     With ``params.escape.lateral`` and the agent's predator ``track`` (one row) the Escape
     force takes the direction of ``controller.evasion`` instead of (4.1)'s.
     """
-    nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b)]
+    nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b, _k(params))]
     zero = np.zeros(3)
     mode_params = params.passive if mode is EscapeMode.PASSIVE else params.normal
     assert mode_params is not None
@@ -331,9 +337,10 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
     if mode is EscapeMode.PASSIVE:
         assert params.following is not None
         f_f = forces.following(nb.velocity, params.following)
+    mean_separation = params.neighbourhood is not None and params.neighbourhood.mean_separation
     return ForceBreakdown(
         cohesion=forces.cohesion(nb.rel_pos, mode_params.cohesion),
-        separation=forces.separation(nb.rel_pos, mode_params.separation),
+        separation=forces.separation(nb.rel_pos, mode_params.separation, mean_separation),
         alignment=forces.alignment(nb.velocity, params.alignment_k_a),
         obstacle=f_o,
         escape=f_e,

@@ -65,10 +65,17 @@ def _inverse_sqrt_gain(k: float, p2: Vec, d: float) -> Vec:
     return np.where(p2 < d, k * (1.0 / np.sqrt(p2) - 1.0 / np.sqrt(d)), 0.0)
 
 
-def neighbourhood(rel_pos: ArrayLike, r_b: float) -> NDArray[np.bool_]:
-    """Mask ``(n,)`` of the neighbours that count: closer than r_B (section 2.1)."""
+def neighbourhood(rel_pos: ArrayLike, r_b: float, k: int | None = None) -> NDArray[np.bool_]:
+    """Mask ``(n,)`` of the neighbours that count: closer than r_B (section 2.1); with ``k``
+    (beyond the thesis, ``NeighbourhoodParams``) only the ``k`` nearest of those."""
     pts = as_points(rel_pos, "rel_pos")
-    return np.linalg.norm(pts, axis=1) < r_b
+    dist = np.linalg.norm(pts, axis=1)
+    near = dist < r_b
+    if k is not None and near.sum() > k:
+        keep = np.argsort(np.where(near, dist, np.inf), kind="stable")[:k]
+        near = np.zeros_like(near)
+        near[keep] = True
+    return near
 
 
 def cohesion_gain(distance: ArrayLike, p: CohesionParams) -> Vec:
@@ -104,14 +111,17 @@ def separation_gain(distance: ArrayLike, p: SeparationParams) -> Vec:
                              p.k_2s * (1.0 / np.sqrt(p2) - inv_d_max) + c))
 
 
-def separation(rel_pos: ArrayLike, p: SeparationParams) -> Vec:
-    """Separation force F_S (2.10): minus the sum (not the mean) of epsilon_i p_i/||p_i||."""
+def separation(rel_pos: ArrayLike, p: SeparationParams, mean: bool = False) -> Vec:
+    """Separation force F_S (2.10): minus the sum (not the mean) of epsilon_i p_i/||p_i||;
+    with ``mean`` (beyond the thesis, ``NeighbourhoodParams.mean_separation``) the sum divided
+    by the number of neighbours that repel (epsilon_i > 0)."""
     pts = as_points(rel_pos, "rel_pos")
     if len(pts) == 0:
         return np.zeros(3)
     norms, units = unit_vectors(pts)
     eps = separation_gain(norms, p)
-    return -(eps[:, None] * units).sum(axis=0)  # (2.10)
+    f_s = -(eps[:, None] * units).sum(axis=0)  # (2.10)
+    return f_s / max(int(np.count_nonzero(eps > 0)), 1) if mean else f_s
 
 
 def alignment(velocities: ArrayLike, k_a: float) -> Vec:

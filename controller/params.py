@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Any
 
@@ -252,6 +252,30 @@ class BrakingParams:
 
 
 @dataclass(frozen=True)
+class NeighbourhoodParams:
+    """Beyond the thesis: a neighbourhood whose strength does not grow with the swarm.
+
+    Section 2.1 counts every neighbour within r_B, and the Separation force (2.10) sums over
+    them while Cohesion (2.3) and Alignment (2.16) average: in a large swarm a MAV has tens of
+    neighbours within r_B whose mean Cohesion pulls it towards the local centre, and the
+    swarm's spacing shrinks as it grows. Here only the ``k`` nearest of those within r_B count
+    (a topological neighbourhood: starlings interact with 6-7 neighbours whatever the
+    density, Ballerini et al., PNAS 105(4), 2008), and with ``mean_separation`` the Separation
+    sum (2.10) is divided by the number of neighbours that repel (those within d_max), so that
+    its strength does not grow with their number either. Every term of the controller (the
+    forces, the escape triggers (4.8) and the change test, the lateral escape's group) sees the
+    same neighbours.
+    """
+
+    k: int = 7  # nearest neighbours within r_B that count
+    mean_separation: bool = True  # (2.10) over the repelling neighbours divided by their number
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.k, int) and self.k >= 1):
+            raise ValueError(f"NeighbourhoodParams.k must be a positive integer, got {self.k!r}")
+
+
+@dataclass(frozen=True)
 class ModeParams:
     """Cohesion and Separation parameters of one escape mode (Tables 4.1, 4.2)."""
 
@@ -271,6 +295,8 @@ class SwarmParams:
     escape: EscapeParams | None = None  # None for Boids without escape behaviour
     following: FollowingParams | None = None
     braking: BrakingParams | None = None  # beyond the thesis; None: the thesis' forces only
+    # beyond the thesis; None: every neighbour within r_B, Separation summed (section 2.1, (2.10))
+    neighbourhood: NeighbourhoodParams | None = None
     name: str = ""
     notes: tuple[str, ...] = field(default=())
 
@@ -327,6 +353,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "escape"): EscapeParams,
     (SwarmParams, "following"): FollowingParams,
     (SwarmParams, "braking"): BrakingParams,
+    (SwarmParams, "neighbourhood"): NeighbourhoodParams,
     (EscapeParams, "change"): ChangeParams,
     (EscapeParams, "lateral"): LateralParams,
     (ModeParams, "cohesion"): CohesionParams,
@@ -420,6 +447,45 @@ _PRESETS: dict[str, SwarmParams] = {
             following=FollowingParams(k_f=1.0, d_f=1.0),
             notes=("Table B.1; illegible cells d_min^P=4, d_C^P=6, k_2C^P=0.42, delta_TH=0.75",
                    "taken from Table B.2"),
+        ),
+        SwarmParams(
+            # sim tune examples/tune-matlab-50.yaml: 10 generations of 8 candidates
+            name="matlab-50-tuned", r_b=15.0,
+            normal=ModeParams(_NORMAL.cohesion, replace(_NORMAL.separation, k_2s=1.7584)),
+            passive=ModeParams(_PASSIVE_STATES.cohesion, replace(_PASSIVE_STATES.separation, k_2s=3.2168)),
+            obstacle=_obstacle(4.0), escape=_velocity_escape(k_e=7.0, d_e2=10.0),
+            following=FollowingParams(k_f=1.0, d_f=1.0),
+            braking=BrakingParams(r_0=2.609, a=1.7339, p=2.0, gain=2.3591),
+            neighbourhood=NeighbourhoodParams(k=7),
+            notes=("Beyond the thesis: Table B.1 (matlab-50) with the topological neighbourhood and",
+                   "the braking term; k, k_2S (both modes) and the braking curve tuned by CMA-ES",
+                   "(sim tune)"),
+        ),
+        SwarmParams(
+            # sim tune examples/tune-swarm-states.yaml: 8 generations of 8 candidates, each flown
+            # over two seeds of swarm-100-states (docs/simulation.md)
+            name="swarm-states", r_b=15.0, alignment_k_a=0.0987,
+            normal=ModeParams(CohesionParams(d_min=4.0, d_c=6.0, k_1c=0.021, k_2c=1.0),
+                              SeparationParams(d_max=4.0, d_s=2.0, k_1s=0.075, k_2s=1.069)),
+            passive=ModeParams(CohesionParams(d_min=4.0, d_c=6.0, k_1c=0.1, k_2c=0.42),
+                               SeparationParams(d_max=4.0, d_s=2.0, k_1s=0.075, k_2s=0.6293)),
+            obstacle=_obstacle(4.0), escape=replace(_velocity_escape(k_e=7.0, d_e2=10.0),
+                                                     delta_min_speed=0.2, lateral=LateralParams()),
+            following=FollowingParams(k_f=1.0, d_f=1.0),
+            braking=BrakingParams(r_0=2.9593, a=1.3364, p=2.0, gain=0.9106),
+            neighbourhood=NeighbourhoodParams(k=8),
+            notes=("Beyond the thesis, for swarms of 100-1,000 MAVs: Table B.1 (matlab-50) with the",
+                   "topological neighbourhood, the braking term and the lateral escape; k, k_A, k_1C,",
+                   "k_2S (both modes) and the braking curve tuned by CMA-ES (sim tune)"),
+        ),
+        SwarmParams(
+            name="swarm-uvdar", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            escape=replace(_led_escape(k_e=5.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
+                           lateral=LateralParams()),
+            following=FollowingParams(k_f=0.1, d_f=1.0), braking=BrakingParams(),
+            neighbourhood=NeighbourhoodParams(),
+            notes=("Beyond the thesis, for swarms of 100 MAVs on UVDAR: Table B.3 (gazebo-4-uvdar)",
+                   "with the topological neighbourhood, the braking term and the lateral escape"),
         ),
         SwarmParams(
             name="gazebo-6-states", r_b=8.0, normal=_NORMAL, passive=_PASSIVE_STATES,

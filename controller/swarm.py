@@ -310,7 +310,7 @@ class SwarmController:
             was_passive = mem.mode == PASSIVE
             assign(was_passive & (t - mem.t_passive_start < esc.t_esc), PASSIVE)
             assign(was_passive, NORMAL)
-            near_nb = obs.nbr_mask & (obs.nbr_geometry[0] < self.params.r_b)
+            near_nb = self.near(obs)
             if esc.passive_trigger is PassiveTrigger.LED_CODE:
                 evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
             elif esc.passive_trigger is PassiveTrigger.VELOCITY:
@@ -329,6 +329,21 @@ class SwarmController:
                                   t_prev=mem.t_prev, change=change, predator_track=mem.predator_track)
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
+    def near(self, obs: SwarmObservation) -> Mask:
+        """The neighbours that count ``(N,K)``: within r_B (section 2.1), with
+        ``params.neighbourhood`` only the k nearest of them (``forces.neighbourhood``)."""
+        dist = obs.nbr_geometry[0]
+        near = obs.nbr_mask & (dist < self.params.r_b)
+        hood = self.params.neighbourhood
+        if hood is None or near.shape[1] <= hood.k:
+            return near
+        ranked = np.where(near, dist, np.inf)
+        # The k nearest per row in a stable order (ties: the lower slot), as argsort does.
+        order = np.argsort(ranked, axis=1, kind="stable")[:, :hood.k]
+        keep = np.zeros_like(near)
+        np.put_along_axis(keep, order, True, axis=1)
+        return near & keep
+
     def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded) -> dict[str, Vec]:
         """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``."""
         p = self.params
@@ -341,7 +356,7 @@ class SwarmController:
             coh, sep = _mode_params(p, mode)
             self._mode_cache = (mode.copy(), (coh, sep))
         dist, unit = obs.nbr_geometry
-        near = obs.nbr_mask & (dist < p.r_b)  # section 2.1
+        near = self.near(obs)
         count = near.sum(axis=1)
         inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
         # Per-neighbour gains times the mask, then one weighted sum over neighbours each.
@@ -349,6 +364,9 @@ class SwarmController:
         w_s = np.where(near, forces.separation_gain(dist, sep), 0.0)
         f_c = _wsum(w_c, unit) * inv_count  # (2.3)
         f_s = -_wsum(w_s, unit)  # (2.10)
+        if p.neighbourhood is not None and p.neighbourhood.mean_separation:
+            # forces.separation(mean=True)
+            f_s = f_s / np.maximum(np.count_nonzero(w_s > 0, axis=1), 1)[:, None]
         f_a = p.alignment_k_a * _wsum(near.astype(np.float64), obs.nbr_vel) * inv_count  # (2.16)
         f_e = np.zeros((n, 3))
         if p.escape is not None and predators.values.shape[1] and predators.mask.any():

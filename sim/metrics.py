@@ -35,6 +35,34 @@ def connected_groups(points: np.ndarray, link: float) -> int:
     return int(connected_components(g, directed=False)[0])
 
 
+def _closest_pairs(position: np.ndarray, flying: np.ndarray, contact: float) -> tuple[float, int]:
+    """The closest distance between two flying MAVs over a log ``(T,N,3)`` and the number
+    of MAV pairs that came closer than ``contact``. Up to 100 MAVs from the dense distance
+    matrix; beyond, a cKDTree per step (the dense one of 1,000 MAVs over a run would take
+    gigabytes)."""
+    from scipy.spatial import cKDTree
+
+    n = position.shape[1]
+    if n < 2:
+        return np.inf, 0
+    if n <= 100:
+        iu = np.triu_indices(n, 1)
+        gap = position[:, :, None, :] - position[:, None, :, :]
+        dd = np.linalg.norm(gap, axis=3)[:, iu[0], iu[1]]
+        dd = np.where(flying[:, iu[0]] & flying[:, iu[1]], dd, np.inf)
+        return float(dd.min()), int(np.any(dd < contact, axis=0).sum())
+    closest, touched = np.inf, []
+    for p, f in zip(position, flying):
+        idx = np.nonzero(f)[0]
+        if len(idx) < 2:
+            continue
+        tree = cKDTree(p[idx])
+        closest = min(closest, float(tree.query(p[idx], k=2)[0][:, 1].min()))
+        pairs = idx[tree.query_pairs(contact, output_type="ndarray")]  # (k,2), i < j
+        touched.append(pairs[:, 0] * n + pairs[:, 1])
+    return closest, int(len(np.unique(np.concatenate(touched)))) if touched else 0
+
+
 def compute(result: SimResult) -> dict:
     """The metrics dictionary written to metrics.json."""
     sc = result.scenario
@@ -63,16 +91,7 @@ def compute(result: SimResult) -> dict:
         t_e = None
         t_r = t_d - t_s if t_d is not None and t_s is not None else None
         false_escapes = 0
-    n = log.position.shape[1]
-    min_agents, mav_mav = np.inf, 0
-    if n > 1:
-        iu = np.triu_indices(n, 1)
-        gap = log.position[:, :, None, :] - log.position[:, None, :, :]
-        dd = np.linalg.norm(gap, axis=3)[:, iu[0], iu[1]]
-        both = flying[:, iu[0]] & flying[:, iu[1]]
-        dd = np.where(both, dd, np.inf)
-        min_agents = float(dd.min())
-        mav_mav = int(np.any(dd < 2 * r_mav, axis=0).sum())
+    min_agents, mav_mav = _closest_pairs(log.position, flying, 2 * r_mav)
     caught = np.any(d_pred_f < r_mav + r_pred, axis=0)
     d_obst = np.full(d_pred.shape, np.inf)
     if len(result.obstacles.cylinders) or len(result.obstacles.boxes):

@@ -146,6 +146,20 @@ def test_separation_is_a_sum():
     np.testing.assert_allclose(forces.separation([4 * X, 4 * X], SEP), -0.15 * X, atol=1e-12)
 
 
+def test_mean_separation_divides_by_the_neighbours_that_repel():
+    # Two at 4 m (shifted distance 3 m: epsilon 0.075) and one beyond d_max that does not repel.
+    pts = [4 * X, 4 * X, 9 * X]
+    np.testing.assert_allclose(forces.separation(pts, SEP, mean=True), -0.075 * X, atol=1e-12)
+    np.testing.assert_allclose(forces.separation([9 * X], SEP, mean=True), 0.0, atol=1e-12)
+
+
+def test_topological_neighbourhood_keeps_the_k_nearest_within_r_b():
+    rel = np.array([[3.0, 0, 0], [1.0, 0, 0], [12.0, 0, 0], [2.0, 0, 0], [0, 5.0, 0]])
+    assert forces.neighbourhood(rel, 10.0).tolist() == [True, True, False, True, True]
+    assert forces.neighbourhood(rel, 10.0, k=2).tolist() == [False, True, False, True, False]
+    assert forces.neighbourhood(rel, 2.5, k=3).tolist() == [False, True, False, True, False]  # r_B first
+
+
 def test_alignment():
     f = forces.alignment([[1.0, 0, 0], [0, 2.0, 0]], 0.1)
     np.testing.assert_allclose(f, [0.05, 0.1, 0.0])

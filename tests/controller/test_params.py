@@ -92,3 +92,26 @@ def test_non_positive_values_are_errors(make, match):
 def test_unknown_preset():
     with pytest.raises(ValueError, match="unknown parameter preset 'nope'"):
         SwarmParams.preset("nope")
+
+
+THESIS_PRESETS = ["thesis-2.1-2.2", "thesis-4.1-4.2", "matlab-50", "gazebo-6-states", "gazebo-4-uvdar",
+                  "boids-states", "boids-uvdar", "obstacles-6-states", "obstacles-4-uvdar",
+                  "experiment-comm", "experiment-nocomm"]
+
+
+@pytest.mark.parametrize("name", THESIS_PRESETS)
+def test_thesis_presets_keep_the_thesis_neighbourhood(name):
+    """Every neighbour within r_B, Separation summed (section 2.1, (2.10)): beyond-the-thesis
+    terms are in the tuned presets only."""
+    p = SwarmParams.preset(name)
+    assert p.neighbourhood is None and p.braking is None
+
+
+def test_tuned_presets_add_what_large_swarms_need():
+    for name in ("matlab-50-tuned", "swarm-states", "swarm-uvdar"):
+        p = SwarmParams.preset(name)
+        assert p.neighbourhood is not None and p.neighbourhood.k >= 4 and p.braking is not None
+    assert SwarmParams.from_dict({"neighbourhood": {"k": 5}}, base=SwarmParams.preset("matlab-50")) \
+        .neighbourhood.k == 5
+    with pytest.raises(ValueError, match="NeighbourhoodParams.k"):
+        SwarmParams.from_dict({"neighbourhood": {"k": 0}})

@@ -36,7 +36,8 @@ def random_inputs(rng, k, pos, vel):
 @pytest.mark.parametrize("preset", ["gazebo-6-states", "gazebo-4-uvdar", "matlab-50", "boids-states",
                                     "obstacles-4-uvdar+slide", "gazebo-6-states+change",
                                     "gazebo-4-uvdar+change", "gazebo-6-states+lateral",
-                                    "obstacles-4-uvdar+lateral"])
+                                    "obstacles-4-uvdar+lateral", "gazebo-6-states+topological",
+                                    "gazebo-4-uvdar+topological", "swarm-states"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -49,6 +50,9 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         params = SwarmParams.from_dict({"escape": change}, base=params)
     if slide == "lateral":  # beyond the thesis: the escape leaves the predator's path
         params = SwarmParams.from_dict({"escape": {"lateral": {}}}, base=params)
+    if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged
+        params = SwarmParams.from_dict({"neighbourhood": {"k": 3, "mean_separation": seed % 3 > 0}},
+                                       base=params)
     if seed % 2:  # the hover gate of (4.8) as the built-in states-sharing scenarios use it
         params = SwarmParams.from_dict({"escape": {"delta_min_speed": 0.2}}, base=params) \
             if params.has_escape else params
