@@ -95,6 +95,18 @@ def _sim_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim_tune(args: argparse.Namespace) -> int:
+    from sim.tune import load_tune, run_tune
+
+    tune = load_tune(args.spec)
+    prog = run_tune(tune, args.out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+    last = prog.iloc[-1]
+    print(f"{int(last['generation'])} generations of {tune.spec.population} candidates; best cost "
+          f"{last['best_so_far']:.3f}; best candidate in {args.out}/best.yaml, progress in "
+          f"{args.out}/progress.csv and progress.png")
+    return 0
+
+
 def _sim_list(args: argparse.Namespace) -> int:
     from sim.scenario import builtin_scenarios, load_sim_scenario
 
@@ -138,6 +150,17 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--workers", type=int, default=2, help="local cluster workers")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_sim_sweep)
+    q = simsub.add_parser("tune", help="CMA-ES over controller parameters on Dask",
+                          description="Tune controller parameters with CMA-ES, each candidate flown "
+                                      "over the file's scenarios and seeds on a local Dask cluster (or "
+                                      "--scheduler), resumably; best.yaml, progress.csv and "
+                                      "progress.png in --out.")
+    q.add_argument("spec", help="tune YAML (scenarios, seeds, parameters with ranges, budget)")
+    q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
+    q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    q.add_argument("--workers", type=int, default=2, help="local cluster workers")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_sim_tune)
     q = simsub.add_parser("list", help="list the built-in scenarios",
                           description="List the built-in simulation scenarios.")
     q.set_defaults(func=_sim_list)

@@ -35,7 +35,7 @@ from sim.scenario import BUILTIN_DIR, builtin_scenarios
 from synth_data.spec import Strict, format_error, read_mapping
 
 METRICS = ("t_s", "t_d", "t_e", "t_r", "min_dist_predator", "min_dist_agents", "min_dist_obstacles",
-           "real_time_factor")
+           "order_mean", "groups_max", "false_escapes", "real_time_factor")
 
 
 class SeedRange(Strict):
@@ -63,6 +63,20 @@ class Task:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
+def resolve_scenarios(names: list[str], path: Path) -> list[str]:
+    """Built-in names as they are, files relative to the file ``path`` that names them."""
+    scenarios = []
+    for name in names:
+        if name in builtin_scenarios():
+            scenarios.append(name)
+            continue
+        candidate = Path(name) if Path(name).is_absolute() else path.parent / name
+        if not candidate.is_file():
+            raise ValueError(f"{path}: scenario '{name}' is neither built in nor a file")
+        scenarios.append(str(candidate))
+    return scenarios
+
+
 def load_sweep(path: str | Path) -> list[Task]:
     """The tasks of a sweep file; ValueError naming the file and key."""
     p = Path(path)
@@ -71,15 +85,7 @@ def load_sweep(path: str | Path) -> list[Task]:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
         raise ValueError(f"{p}: {format_error(exc)}") from None
-    scenarios = []
-    for name in spec.scenarios:
-        if name in builtin_scenarios():
-            scenarios.append(name)
-            continue
-        candidate = Path(name) if Path(name).is_absolute() else p.parent / name
-        if not candidate.is_file():
-            raise ValueError(f"{p}: scenario '{name}' is neither built in nor a file")
-        scenarios.append(str(candidate))
+    scenarios = resolve_scenarios(spec.scenarios, p)
     seeds = (list(range(spec.seeds.start, spec.seeds.start + spec.seeds.count))
              if isinstance(spec.seeds, SeedRange) else spec.seeds)
     keys = sorted(spec.grid)
