@@ -10,6 +10,12 @@ reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10, 30 and
 (beyond 26, the most the real Manchester code set tells apart, generated 20-bit codes), how
 the time splits into rendering, decoding and the rest (control, physics).
 
+Against VMAS (Bettini et al. 2022, a vectorised multi-agent simulator in PyTorch, the
+``bench`` extra): its ``flocking`` scenario with 50 agents, one environment on one thread,
+stepped in the same process, beside ``matlab-50`` (and ``matlab-50-tuned``, the topological
+neighbourhood) run as ``sim run`` runs it (the run with its log, then the metrics); and the
+cost per MAV-step of the topological neighbourhood (``swarm-states``) at 50 and 1,000 MAVs.
+
 Run: ``python benchmarks/bench_sim.py [--quick] [--out FILE]``
 """
 
@@ -26,10 +32,10 @@ from sim.engine import Simulation
 from sim.scenario import load_sim_scenario, parse
 
 
-def swarm_scenario(n: int, duration: float):
+def swarm_scenario(n: int, duration: float, params: str = "matlab-50"):
     layers = 1 if n <= 100 else 3
     return parse({
-        "name": f"bench-{n}", "duration": duration, "params": "matlab-50", "sensing": "states",
+        "name": f"bench-{n}", "duration": duration, "params": params, "sensing": "states",
         "obstacle_sensing": "ideal", "max_neighbours": 64, "gps_noise": 0.0,
         "swarm": {"count": n, "formation": "grid", "spacing": 4.0, "centre": [0.0, 0.0, 20.0],
                   "layers": layers},
@@ -46,6 +52,45 @@ def timed(sc) -> dict:
     return {"mavs": sc.spec.swarm.count, "simulated_s": sc.spec.duration, "wall_s": wall,
             "control_steps_per_s": steps / wall, "real_time_factor": sc.spec.duration / wall,
             "finite": bool(np.isfinite(result.log.position).all())}
+
+
+def as_a_user_runs_it(name: str) -> dict:
+    """``sim run NAME`` without its plots: the run, its log and the metrics, timed."""
+    from sim.metrics import compute
+
+    start = time.perf_counter()
+    result = Simulation(load_sim_scenario(name)).run()
+    m = compute(result)
+    wall = time.perf_counter() - start
+    return {"scenario": name, "simulated_s": result.log.t[-1], "wall_s": wall,
+            "real_time_factor": result.log.t[-1] / wall, "mav_mav": m["collisions"]["mav_mav"]}
+
+
+def vmas_flocking(agents: int = 50, steps: int = 50) -> dict | None:
+    """VMAS's flocking scenario: real time factor of one environment on one thread (its world
+    steps 0.1 s), or None where VMAS is not installed."""
+    try:
+        import torch
+        import vmas
+    except ImportError:
+        return None
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        env = vmas.make_env(scenario="flocking", num_envs=1, device="cpu", continuous_actions=True,
+                            n_agents=agents, seed=0)
+        env.reset()
+        actions = [torch.zeros(1, 2) for _ in env.agents]
+        env.step(actions)  # warm-up
+        start = time.perf_counter()
+        for _ in range(steps):
+            env.step(actions)
+        wall = time.perf_counter() - start
+        dt = float(env.scenario.world.dt)
+    finally:
+        torch.set_num_threads(threads)
+    return {"agents": agents, "steps": steps, "world_dt_s": dt, "wall_s": wall,
+            "real_time_factor": steps * dt / wall, "version": vmas.__version__}
 
 
 def render_run(n: int, duration: float) -> dict:
@@ -77,7 +122,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         sizes = [(10, 10.0), (100, 5.0), (1000, 1.0)]
     rows = [timed(swarm_scenario(n, d)) for n, d in sizes]
+    vmas = vmas_flocking(steps=20 if args.quick else 50)
     matlab = timed(load_sim_scenario("matlab-50"))
+    as_user = [as_a_user_runs_it(name) for name in ("matlab-50", "matlab-50-tuned")]
+    # The topological neighbourhood: cost per MAV-step at 50 and 1,000 MAVs.
+    sizes_topo = ((50, 10.0), (1000, 2.0 if args.quick else 4.0))
+    topo = [timed(swarm_scenario(n, d, "swarm-states")) for n, d in sizes_topo]
+    for r in topo:  # wall time per MAV and control step (each with its physics steps)
+        r["s_per_mav_step"] = 1.0 / (r["mavs"] * r["control_steps_per_s"])
     model4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     model4["sensing"] = "model"  # the scenario's default is render sensing (timed below)
     uvdar4 = timed(parse(model4))
@@ -86,7 +138,12 @@ def main(argv: list[str] | None = None) -> int:
     render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     render4["sensing"] = "render"
     thesis_rig = dict(render4, uvdar_rig="left-right")  # the thesis' two fisheyes
-    result = {"scaling": rows, "matlab_50": matlab, "four_uvdar_one_nocomm_model": uvdar4,
+    result = {"scaling": rows, "matlab_50": matlab, "vmas_flocking_50": vmas, "as_a_user_runs_it": as_user,
+              "vs_vmas": ({r["scenario"]: r["real_time_factor"] / vmas["real_time_factor"] for r in as_user}
+                          if vmas else None),
+              "topological_scaling": topo,
+              "topological_cost_ratio_1000_vs_50": topo[1]["s_per_mav_step"] / topo[0]["s_per_mav_step"],
+              "four_uvdar_one_nocomm_model": uvdar4,
               "four_uvdar_one_nocomm_render": timed(parse(render4)),
               "four_uvdar_one_nocomm_render_two_cameras": timed(parse(thesis_rig)), "render_scaling": render,
               "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "

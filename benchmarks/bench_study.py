@@ -352,8 +352,8 @@ def main(argv: list[str] | None = None) -> int:
             [2.0, 3.0, 4.5, 6.0],
             ("min_dist_predator", "t_r"),
         ),
-        # The thesis' controller (no braking, finite-difference velocities): the Kalman filters
-        # of controller.tracking cost 20x the run time at 100 MAVs.
+        # The thesis' controller (no braking, finite-difference velocities, two fisheyes);
+        # bench_swarm flies the same grid with the tuned swarm-uvdar preset.
         "swarm_size": (
             "four-uvdar-all-nocomm",
             "swarm.count",

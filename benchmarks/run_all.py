@@ -32,6 +32,7 @@ BENCHES = {
     "bench_obstacles": False,
     "bench_detector": True,
     "bench_sim": True,
+    "bench_swarm": True,
     "bench_study": True,
 }
 
@@ -40,8 +41,8 @@ def run(name: str, out: Path, quick: bool) -> dict:
     cmd = [sys.executable, str(HERE / f"{name}.py"), "--out", str(out / f"{name}.json")]
     if quick and BENCHES[name]:
         cmd.append("--quick")
-    if name == "bench_study":
-        cmd += ["--work", str(out / "study-runs")]
+    if name in ("bench_study", "bench_swarm"):
+        cmd += ["--work", str(out / f"{name.removeprefix('bench_')}-runs")]
     start = time.perf_counter()
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
     wall = time.perf_counter() - start
@@ -202,10 +203,31 @@ def headline(out: Path) -> list[str]:
         rows.append(_row("detector frames/s, 752x480, 2 threads", ">= 50",
                          f"{fps['onnxruntime']:.0f} (onnxruntime), {fps['pytorch']:.0f} (PyTorch)",
                          min(fps.values()) >= 50, "bench_detector"))
+    sw = _load(out, "bench_swarm")
+    if sw:
+        big = [r for r in sw["scenarios"] if r["scenario"] != "matlab-50"]
+        contacts = sum(r["runs_with_contact"] for r in big)
+        runs = sum(r["runs"] for r in big)
+        rows.append(_row("runs with a contact, `matlab-50-tuned`, `swarm-100-states`, `swarm-100-uvdar`, "
+                         "`swarm-1000-states`", "0", f"{contacts} of {runs}", contacts == 0, "bench_swarm"))
+        pair = min(big, key=lambda r: r["closest_pair_min"])
+        rows.append(_row("closest MAV pair, the same runs", ">= 1 m",
+                         f"{pair['closest_pair_min']:.2f} m (`{pair['scenario']}`)",
+                         pair["closest_pair_min"] >= 1.0, "bench_swarm"))
+        rate = min(r["escape_rate"] for r in big)
+        rows.append(_row("escape rate, the same runs", "100 %", _f(rate, pct=True), rate == 1.0,
+                         "bench_swarm"))
     sim = _load(out, "bench_sim")
     if sim:
         rtf = sim["matlab_50"]["real_time_factor"]
         rows.append(_row("`matlab-50` real time factor", ">= 100x", f"{rtf:.0f}x", rtf >= 100, "bench_sim"))
+        for name, ratio in (sim.get("vs_vmas") or {}).items():
+            rows.append(_row(f"`sim run {name}` against VMAS flocking (50 agents), same process", ">= 100x",
+                             f"{ratio:.0f}x", ratio >= 100, "bench_sim"))
+        if "topological_cost_ratio_1000_vs_50" in sim:
+            ratio = sim["topological_cost_ratio_1000_vs_50"]
+            rows.append(_row("cost per MAV-step, 1,000 against 50 MAVs (topological neighbourhood)", "<= 3x",
+                             f"{ratio:.2f}x", ratio <= 3.0, "bench_sim"))
         for r in sim.get("render_scaling", []):
             target = {10: 2.0, 30: 1.0, 100: 0.3}.get(r["mavs"])
             if target is not None:
@@ -296,6 +318,59 @@ def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
         for r in ev["rows"]
     ]
     return lines + ["", f"![escape direction]({plots_prefix}bench_evasion.png)", ""]
+
+
+def _swarm_section(sw: dict, study: dict | None, plots_prefix: str) -> list[str]:
+    """bench_swarm: the large-swarm scenarios, and the swarm-size grid beside the study's."""
+    lines = [
+        "## Large swarms",
+        "",
+        f"`bench_swarm.py`, closed loop on a local Dask cluster, seeds from {sw['seeds_from']} "
+        f"({sw['seeds']} per scenario, {sw['big_seeds']} of 1,000 MAVs; the tuner flew 1000-1001): "
+        "`matlab-50` with the thesis' Table B.1 beside the presets tuned by `sim tune` "
+        "(`controller.params`: the topological neighbourhood, the braking term and, for the `swarm-*` "
+        "scenarios, the lateral escape). Contacts: "
+        "runs with any (MAV pairs closer than two radii, MAVs caught, MAVs on an obstacle); closest pair "
+        "and closest approach to the predator: the minimum over the runs and the mean of the run minima; "
+        "splits: runs whose swarm fell into several r_B-linked groups. `matlab-50` has no noise: every "
+        "seed flies the same run.",
+        "",
+        "| scenario | runs | with contact | MAV-MAV | caught | escape | closest pair [m] | closest to "
+        "predator [m] | order | splits | t_r [s] (runs) | real time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sw["scenarios"]:
+        lines.append(
+            f"| `{r['scenario']}` | {r['runs']} | {r['runs_with_contact']} | {r['mav_mav']} | "
+            f"{r['mav_predator']} | {_f(r['escape_rate'], pct=True)} | {r['closest_pair_min']:.2f}, mean "
+            f"{r['closest_pair_mean']:.2f} | {r['predator_min']:.2f}, mean {r['predator_mean']:.2f} | "
+            f"{r['order_mean']:.2f} | {r['splits']} | {_f(r['t_r_mean'])} ({r['t_r_defined']}) | "
+            f"{r['real_time_factor']:.1f}x |")
+    thesis = {}
+    if study:
+        thesis = {r["swarm.count"]: r for r in study.get("beyond", {}).get("swarm_size", [])}
+    lines += [
+        "",
+        f"Swarm size on the UVDAR sensor model (`four-uvdar-all-nocomm` with `params: swarm-uvdar`, "
+        f"{sw['size_seeds']} seeds per size) beside the study's rows with the thesis' controller and rig "
+        "(Table B.3, no braking, finite-difference velocities, two fisheyes; the study's seeds):",
+        "",
+        "| MAVs | closest pair [m], swarm-uvdar (closest run) | runs with contact | escape | closest pair "
+        "[m], thesis | runs with a collision, thesis | escape, thesis |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in sw["sizes"]:
+        t = thesis.get(r["mavs"])
+        th = (f"{_f(t['min_dist_agents']['mean'])} | {t['runs_with_collision']} / {t['runs']} | "
+              f"{_f(t['escape_rate'], pct=True)}") if t else "– | – | –"
+        lines.append(f"| {r['mavs']} | {r['closest_pair_mean']:.2f} ({r['closest_pair_min']:.2f}) | "
+                     f"{r['runs_with_contact']} / {r['runs']} | {_f(r['escape_rate'], pct=True)} | {th} |")
+    if sw.get("tunes"):
+        lines += ["", "The tuners (`sim tune examples/tune-*.yaml`): cost of the best candidate so far per "
+                      "generation, and of the best after the last one:", ""]
+        lines += [f"- `{k}`: {len(t['generation'])} generations, cost {t['best_so_far'][0]:.2f} -> "
+                  f"{t['best_so_far'][-1]:.2f}" for k, t in sw["tunes"].items()]
+    return lines + ["", f"![large swarms]({plots_prefix}bench_swarm.png)", ""]
 
 
 def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> str:
@@ -466,6 +541,10 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
     if ev:
         lines += _evasion_section(ev, plots_prefix)
 
+    sw = _load(out, "bench_swarm")
+    if sw:
+        lines += _swarm_section(sw, _load(out, "bench_study"), plots_prefix)
+
     uv = _load(out, "bench_uvdar")
     if uv:
         lines += [
@@ -597,6 +676,16 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         lines += [f"| {r['mavs']} | {r['real_time_factor']:.1f} |" for r in sm["scaling"]]
         lines += [
             "",
+            *([f"Against VMAS {sm['vmas_flocking_50']['version']} (its `flocking` scenario, 50 agents, "
+               f"one environment on one thread, world step {sm['vmas_flocking_50']['world_dt_s']:g} s) "
+               f"in the same process: VMAS {sm['vmas_flocking_50']['real_time_factor']:.2f}x real time; "
+               + "; ".join(f"`sim run {r['scenario']}` (run, log and metrics) {r['real_time_factor']:.0f}x, "
+                           f"{sm['vs_vmas'][r['scenario']]:.0f}x VMAS" for r in sm["as_a_user_runs_it"])
+               + ". The topological neighbourhood (`swarm-states`) costs "
+               + ", ".join(f"{1e6 * r['s_per_mav_step']:.0f} us per MAV-step at {r['mavs']}"
+                           for r in sm["topological_scaling"])
+               + f" MAVs ({sm['topological_cost_ratio_1000_vs_50']:.2f}x).", ""]
+              if sm.get("vmas_flocking_50") else []),
             f"matlab-50: {sm['matlab_50']['real_time_factor']:.0f}x; four-uvdar-one-nocomm: "
             f"{sm['four_uvdar_one_nocomm_model']['real_time_factor']:.0f}x with the sensor model, "
             f"{sm['four_uvdar_one_nocomm_render']['real_time_factor']:.2f}x with render sensing"

@@ -479,13 +479,21 @@ _PRESETS: dict[str, SwarmParams] = {
                    "k_2S (both modes) and the braking curve tuned by CMA-ES (sim tune)"),
         ),
         SwarmParams(
-            name="swarm-uvdar", r_b=10.0, normal=_NORMAL, passive=_PASSIVE_UVDAR,
+            # sim tune examples/tune-swarm-uvdar.yaml: 8 generations of 8 candidates, two seeds
+            # each; of its candidates without contact the one that also had none on the
+            # validation seeds 3000-3003 (the cost's best met the predator there)
+            name="swarm-uvdar", r_b=10.0,
+            normal=ModeParams(_NORMAL.cohesion, replace(_NORMAL.separation, k_2s=4.9167)),
+            passive=ModeParams(replace(_PASSIVE_UVDAR.cohesion, k_1c=0.1584),
+                               replace(_PASSIVE_UVDAR.separation, k_2s=3.0122)),
             escape=replace(_led_escape(k_e=5.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
                            lateral=LateralParams()),
-            following=FollowingParams(k_f=0.1, d_f=1.0), braking=BrakingParams(),
-            neighbourhood=NeighbourhoodParams(),
+            following=FollowingParams(k_f=0.3401, d_f=1.0),
+            braking=BrakingParams(r_0=0.6332, a=2.0014, p=2.0, gain=0.2782),
+            neighbourhood=NeighbourhoodParams(k=4),
             notes=("Beyond the thesis, for swarms of 100 MAVs on UVDAR: Table B.3 (gazebo-4-uvdar)",
-                   "with the topological neighbourhood, the braking term and the lateral escape"),
+                   "with the topological neighbourhood, the braking term and the lateral escape; k,",
+                   "k_2S (both modes), k_1C^P, k_F and the braking curve tuned by CMA-ES (sim tune)"),
         ),
         SwarmParams(
             name="gazebo-6-states", r_b=8.0, normal=_NORMAL, passive=_PASSIVE_STATES,

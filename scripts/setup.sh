@@ -2,7 +2,7 @@
 # Sets up everything uvdar-escape needs on a fresh Debian/Ubuntu machine:
 # the EGL/Mesa libraries for headless pyrender, a virtual environment in .venv,
 # the CPU build of PyTorch (pinned first, so that no CUDA build is pulled), and
-# the project itself with its development tools.
+# the project itself with its development tools and the benchmarks' baseline (VMAS).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -21,4 +21,4 @@ PYTHON=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q "torch==2.13.0"
-.venv/bin/python -m pip install -q -e ".[dev]"
+.venv/bin/python -m pip install -q -e ".[dev,bench]"

@@ -276,3 +276,26 @@ def test_the_lateral_escape_keeps_the_swarm_off_the_predators_path(name):
     assert lat["min_dist_predator"] >= 3.0 and lat["min_dist_predator"] > thesis["min_dist_predator"] + 0.3
     assert lat["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
     assert lat["t_r"] == thesis["t_r"]  # the direction changes where the MAVs go, not when
+
+
+@pytest.mark.slow
+def test_a_hundred_mavs_escape_without_contact_on_an_unseen_seed():
+    """swarm-100-states (the topological neighbourhood, braking and the tuned parameters): the
+    predator flies through the swarm and meets no MAV, no two MAVs meet, the closest pair
+    stays beyond 1 m."""
+    m = compute(Simulation(load_sim_scenario("swarm-100-states"), seed=4242).run())
+    assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    assert m["escaped"] and m["min_dist_agents"] >= 1.0 and m["t_s"] is not None
+
+
+@pytest.mark.slow
+def test_the_thesis_neighbourhood_collapses_a_hundred_mavs():
+    """The same swarm with section 2.1's r_B neighbourhood and the summed Separation (2.10): the
+    mean Cohesion of tens of neighbours pulls the formation together before any predator."""
+    data = yaml.safe_load((BUILTIN_DIR / "swarm-100-states.yaml").read_text())
+    data.update(duration=8.0, predator=None)
+    data["params_override"] = {"neighbourhood": None}
+    topo = dict(data, params_override={})
+    thesis_pair = compute(Simulation(parse(data), seed=1).run())["min_dist_agents"]
+    topo_pair = compute(Simulation(parse(topo), seed=1).run())["min_dist_agents"]
+    assert thesis_pair < 1.5 < topo_pair
