@@ -63,6 +63,11 @@ class Task:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
+def seed_list(seeds: list[int] | SeedRange) -> list[int]:
+    """The seeds a file's ``seeds`` key names: a list as it is, or a range."""
+    return list(range(seeds.start, seeds.start + seeds.count)) if isinstance(seeds, SeedRange) else seeds
+
+
 def resolve_scenarios(names: list[str], path: Path) -> list[str]:
     """Built-in names as they are, files relative to the file ``path`` that names them."""
     scenarios = []
@@ -86,8 +91,7 @@ def load_sweep(path: str | Path) -> list[Task]:
     except ValidationError as exc:
         raise ValueError(f"{p}: {format_error(exc)}") from None
     scenarios = resolve_scenarios(spec.scenarios, p)
-    seeds = (list(range(spec.seeds.start, spec.seeds.start + spec.seeds.count))
-             if isinstance(spec.seeds, SeedRange) else spec.seeds)
+    seeds = seed_list(spec.seeds)
     keys = sorted(spec.grid)
     combos = list(itertools.product(*(spec.grid[k] for k in keys))) if keys else [()]
     tasks = []

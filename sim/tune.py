@@ -46,7 +46,7 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError, field_validator
 
-from sim.sweep import SeedRange, Task, dask_results, resolve_scenarios, run_task
+from sim.sweep import SeedRange, Task, dask_results, resolve_scenarios, run_task, seed_list
 from synth_data.spec import Strict, format_error, read_mapping
 
 CONTACT_COST = 100.0  # per MAV in contact
@@ -126,9 +126,7 @@ def load_tune(path: str | Path) -> Tune:
         spec = TuneSpec.model_validate(data)
     except ValidationError as exc:
         raise ValueError(f"{p}: {format_error(exc)}") from None
-    seeds = (list(range(spec.seeds.start, spec.seeds.start + spec.seeds.count))
-             if isinstance(spec.seeds, SeedRange) else spec.seeds)
-    return Tune(spec, resolve_scenarios(spec.scenarios, p), seeds)
+    return Tune(spec, resolve_scenarios(spec.scenarios, p), seed_list(spec.seeds))
 
 
 def run_cost(row: dict[str, Any], pair_target: float, duration_t_r: float = UNDEFINED_T_R) -> float:
