@@ -246,6 +246,7 @@ class SwarmController:
         self.communication = communication
         self.memory = SwarmMemory.initial(n)
         self._mode_cache: tuple[NDArray[np.int8], tuple[object, object]] | None = None
+        self._near: tuple[SwarmObservation, Mask] | None = None  # near() of the last observation
 
     def _transition(self, obs: SwarmObservation, t: float) -> Padded:
         """Sections 4.4 and 4.5 for every agent; returns the predators to escape from (world)."""
@@ -332,17 +333,20 @@ class SwarmController:
     def near(self, obs: SwarmObservation) -> Mask:
         """The neighbours that count ``(N,K)``: within r_B (section 2.1), with
         ``params.neighbourhood`` only the k nearest of them (``forces.neighbourhood``)."""
+        if self._near is not None and self._near[0] is obs:  # the transitions' and the forces'
+            return self._near[1]
         dist = obs.nbr_geometry[0]
         near = obs.nbr_mask & (dist < self.params.r_b)
         hood = self.params.neighbourhood
-        if hood is None or near.shape[1] <= hood.k:
-            return near
-        ranked = np.where(near, dist, np.inf)
-        # The k nearest per row in a stable order (ties: the lower slot), as argsort does.
-        order = np.argsort(ranked, axis=1, kind="stable")[:, :hood.k]
-        keep = np.zeros_like(near)
-        np.put_along_axis(keep, order, True, axis=1)
-        return near & keep
+        if hood is not None and near.shape[1] > hood.k:
+            ranked = np.where(near, dist, np.inf)
+            # The k nearest per row in a stable order (ties: the lower slot), as argsort does.
+            order = np.argsort(ranked, axis=1, kind="stable")[:, :hood.k]
+            keep = np.zeros_like(near)
+            np.put_along_axis(keep, order, True, axis=1)
+            near &= keep
+        self._near = (obs, near)
+        return near
 
     def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded) -> dict[str, Vec]:
         """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``."""

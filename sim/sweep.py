@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import Field
 
 from sim.scenario import BUILTIN_DIR, builtin_scenarios
-from synth_data.spec import Strict, format_error, read_mapping
+from synth_data.spec import Strict, read_spec
 
 METRICS = ("t_s", "t_d", "t_e", "t_r", "min_dist_predator", "min_dist_agents", "min_dist_obstacles",
            "order_mean", "groups_max", "false_escapes", "real_time_factor")
@@ -85,11 +85,7 @@ def resolve_scenarios(names: list[str], path: Path) -> list[str]:
 def load_sweep(path: str | Path) -> list[Task]:
     """The tasks of a sweep file; ValueError naming the file and key."""
     p = Path(path)
-    data = read_mapping(p, "sweep file")
-    try:
-        spec = SweepSpec.model_validate(data)
-    except ValidationError as exc:
-        raise ValueError(f"{p}: {format_error(exc)}") from None
+    spec = read_spec(p, SweepSpec, "sweep file")
     scenarios = resolve_scenarios(spec.scenarios, p)
     seeds = seed_list(spec.seeds)
     keys = sorted(spec.grid)
@@ -191,22 +187,27 @@ def _grid_as_text(results: pd.DataFrame) -> pd.DataFrame:
     return results
 
 
+def run_cached(tasks: list[Task], runs: Path, scheduler: str | None, workers: int, progress: bool,
+               desc: str) -> dict[str, dict]:
+    """Every task's metrics row by key: the ones in ``runs/<key>.json`` from before, the others
+    run on a Dask cluster and written there as each ends (so that an interruption loses none)."""
+    runs.mkdir(parents=True, exist_ok=True)
+    todo = [t for t in tasks if not (runs / f"{t.key}.json").exists()]
+    for row in dask_results(run_task, todo, [f"run-{t.key}" for t in todo], scheduler, workers, progress,
+                            desc=desc, total=len(tasks)):
+        tmp = runs / f"{row['key']}.json.partial"
+        tmp.write_text(json.dumps(row, default=float) + "\n")
+        tmp.replace(runs / f"{row['key']}.json")
+    return {t.key: json.loads((runs / f"{t.key}.json").read_text()) for t in tasks}
+
+
 def run_sweep(tasks: list[Task], out_dir: str | Path, scheduler: str | None = None,
               workers: int = 2, progress: bool = True) -> pd.DataFrame:
     """Run the tasks not done yet on a Dask cluster (a local one unless ``scheduler`` names
     one), then gather every run of ``out_dir`` into results.parquet and summary.csv."""
     out = Path(out_dir)
-    runs = out / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
-    todo = [t for t in tasks if not (runs / f"{t.key}.json").exists()]
-    for row in dask_results(run_task, todo, [f"run-{t.key}" for t in todo], scheduler, workers, progress,
-                            desc="sweep", total=len(tasks)):
-        tmp = runs / f"{row['key']}.json.partial"
-        tmp.write_text(json.dumps(row, default=float) + "\n")
-        tmp.replace(runs / f"{row['key']}.json")
-    wanted = {t.key for t in tasks}
-    rows = [json.loads(f.read_text()) for f in sorted(runs.glob("*.json")) if f.stem in wanted]
-    results = _grid_as_text(pd.DataFrame(rows))
+    rows = run_cached(tasks, out / "runs", scheduler, workers, progress, "sweep")
+    results = _grid_as_text(pd.DataFrame(sorted(rows.values(), key=lambda r: r["key"])))
     results.to_parquet(out / "results.parquet", index=False)
     summarise(results).to_csv(out / "summary.csv", index=False)
     return results

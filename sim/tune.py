@@ -44,10 +44,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, field_validator
 
-from sim.sweep import SeedRange, Task, dask_results, resolve_scenarios, run_task, seed_list
-from synth_data.spec import Strict, format_error, read_mapping
+from sim.sweep import SeedRange, Task, resolve_scenarios, run_cached, seed_list
+from synth_data.spec import Strict, read_spec
 
 CONTACT_COST = 100.0  # per MAV in contact
 PAIR_COST = 10.0  # per m of closest pair below the target
@@ -121,11 +121,7 @@ class Tune:
 def load_tune(path: str | Path) -> Tune:
     """A tune file; ValueError naming the file and the key that is wrong."""
     p = Path(path)
-    data = read_mapping(p, "tune file")
-    try:
-        spec = TuneSpec.model_validate(data)
-    except ValidationError as exc:
-        raise ValueError(f"{p}: {format_error(exc)}") from None
+    spec = read_spec(p, TuneSpec, "tune file")
     return Tune(spec, resolve_scenarios(spec.scenarios, p), seed_list(spec.seeds))
 
 
@@ -177,7 +173,7 @@ def run_tune(tune: Tune, out_dir: str | Path, scheduler: str | None = None, work
 
     out = Path(out_dir)
     runs = out / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.pkl"
     # A budget of more generations continues a tune; any other change starts another one.
     fingerprint = json.dumps([tune.spec.model_dump(exclude={"generations"}), tune.scenarios, tune.seeds],
@@ -197,18 +193,12 @@ def run_tune(tune: Tune, out_dir: str | Path, scheduler: str | None = None, work
             state["pending"] = [np.asarray(x) for x in es.ask()]
             _save(state_path, state)
         candidates = [tune.values(x) for x in state["pending"]]
-        tasks = [t for c in candidates for t in tune.tasks(c)]
-        todo = [t for t in tasks if not (runs / f"{t.key}.json").exists()]
         g = state["generation"]
-        for row in dask_results(run_task, todo, [f"tune-{t.key}" for t in todo], scheduler, workers,
-                                progress, desc=f"generation {g + 1}/{tune.spec.generations}",
-                                total=len(tasks)):
-            tmp = runs / f"{row['key']}.json.partial"
-            tmp.write_text(json.dumps(row, default=float) + "\n")
-            tmp.replace(runs / f"{row['key']}.json")
+        done = run_cached([t for c in candidates for t in tune.tasks(c)], runs, scheduler, workers, progress,
+                          f"generation {g + 1}/{tune.spec.generations}")
         costs = []
         for c in candidates:
-            rows = [json.loads((runs / f"{t.key}.json").read_text()) for t in tune.tasks(c)]
+            rows = [done[t.key] for t in tune.tasks(c)]
             cost = float(np.mean([run_cost(r, tune.spec.pair_target) for r in rows]))
             costs.append(cost)
             state["candidates"].append({

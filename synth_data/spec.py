@@ -62,3 +62,12 @@ def read_mapping(path: Path, what: str) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a {what} must be a mapping")
     return data
+
+
+def read_spec(path: Path, model: type[Strict], what: str) -> Any:
+    """A YAML ``what`` file validated by ``model``; ValueError naming the file and the key."""
+    data = read_mapping(path, what)
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise ValueError(f"{path}: {format_error(exc)}") from None
