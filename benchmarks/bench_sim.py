@@ -8,7 +8,10 @@ the built-in ``matlab-50`` scenario (50 MAVs between trees, 40 s) end to end.
 With ``--sensing render`` (every MAV's three UV cameras rendered at 60 Hz and decoded), it
 reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10, 30 and 100 MAVs
 (beyond 26, the most the real Manchester code set tells apart, generated 20-bit codes), how
-the time splits into rendering, decoding and the rest (control, physics).
+the time splits into rendering, decoding and the rest (control, physics), with sparse frames
+(the lit blocks over the analytic background, as the closed loop flies) and with dense ones in
+the same run, beside the naive OpenCV pipeline's frames/s on one rendered frame (the targets
+of render sensing hold where it does 500 frames/s: ``--render-only`` runs just these rows).
 
 Against VMAS (Bettini et al. 2022, a vectorised multi-agent simulator in PyTorch, the
 ``bench`` extra): its ``flocking`` scenario with 50 agents, one environment on one thread,
@@ -16,17 +19,19 @@ stepped in the same process, beside ``matlab-50`` (and ``matlab-50-tuned``, the 
 neighbourhood) run as ``sim run`` runs it (the run with its log, then the metrics); and the
 cost per MAV-step of the topological neighbourhood (``swarm-states``) at 50 and 1,000 MAVs.
 
-Run: ``python benchmarks/bench_sim.py [--quick] [--out FILE]``
+Run: ``python benchmarks/bench_sim.py [--quick] [--render-only] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
 import numpy as np
 from _common import write_result
+from bench_uvdar import _naive
 
 from sim.engine import Simulation
 from sim.scenario import load_sim_scenario, parse
@@ -93,8 +98,33 @@ def vmas_flocking(agents: int = 50, steps: int = 50) -> dict | None:
             "real_time_factor": steps * dt / wall, "version": vmas.__version__}
 
 
-def render_run(n: int, duration: float) -> dict:
-    """``--sensing render`` with ``n`` MAVs: real time factor and where the time goes."""
+def naive_fps(frames: int = 400) -> float:
+    """Frames/s of the naive OpenCV pipeline (threshold + connected components, one core) on a
+    rendered 752x480 UV frame of ``hover-3``: the yardstick the render-sensing targets scale by
+    (they hold where it does 500 frames/s)."""
+    import cv2
+
+    from synth_data.analytic import AnalyticRenderer
+    from synth_data.scenario import load_scenario
+
+    scenario = load_scenario("hover-3")
+    image = AnalyticRenderer(scenario.scene, scenario.scene.rig.cameras[0], scenario.sensor).render(1.0).image
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        for _ in range(20):
+            _naive(image)
+        start = time.perf_counter()
+        for _ in range(frames):
+            _naive(image)
+        return frames / (time.perf_counter() - start)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def render_run(n: int, duration: float, sparse: bool = True) -> dict:
+    """``--sensing render`` with ``n`` MAVs: real time factor and where the time goes; with
+    ``sparse`` False the frames are rendered and decoded dense (every pixel)."""
     data = {
         "name": f"bench-render-{n}", "duration": duration, "params": "gazebo-4-uvdar", "sensing": "render",
         "uvdar_rig": "left-right-back",  # the 4-MAV UVDAR scenarios' rig
@@ -103,21 +133,77 @@ def render_run(n: int, duration: float) -> dict:
         "predator": {"start": [39.0, 22.5, 5.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 3.0}}},
     }
     sim = Simulation(parse(data))
+    sim.sensing.sparse = sparse
     start = time.perf_counter()
     result = sim.run()
     wall = time.perf_counter() - start
     t = sim.sensing.timing
-    return {"mavs": n, "simulated_s": duration, "wall_s": wall, "real_time_factor": duration / wall,
+    return {"mavs": n, "frames": "sparse" if sparse else "dense", "simulated_s": duration, "wall_s": wall,
+            "real_time_factor": duration / wall, "ms_per_camera_frame": 1e3 * wall / max(t["frames"], 1),
             "frames_rendered": t["frames"], "render_s": t["render_s"], "decode_s": t["decode_s"],
             "control_and_rest_s": wall - t["render_s"] - t["decode_s"],
             "finite": bool(np.isfinite(result.log.position).all())}
 
 
+def cnn_run(duration: float = 20.0) -> dict:
+    """``four-uvdar-one-nocomm`` with the CNN finding the predator on rendered RGB frames (the
+    neighbours from the UVDAR sensor model, so that the CNN's share shows): real time factor
+    and where the time goes."""
+    data = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
+    data.update(sensing="model", duration=duration)
+    data["predator"]["sensing"] = "cnn"
+    sim = Simulation(parse(data))
+    start = time.perf_counter()
+    sim.run()
+    wall = time.perf_counter() - start
+    t = sim.cnn.timing
+    return {"scenario": "four-uvdar-one-nocomm", "simulated_s": duration, "wall_s": wall,
+            "real_time_factor": duration / wall, "frames": t["frames"], "render_s": t["render_s"],
+            "detect_s": t["detect_s"], "rest_s": wall - t["render_s"] - t["detect_s"]}
+
+
+def render_rows(sizes: list[tuple[int, float]]) -> dict:
+    """Render sensing at each swarm size with sparse frames (what the closed loop flies) and
+    dense ones (every pixel rendered and decoded), ``four-uvdar-one-nocomm`` with it (three and
+    two fisheyes) and with the CNN predator sensing, and the naive OpenCV pipeline's frames/s
+    measured before and after them (its mean scales the targets)."""
+    before = naive_fps()
+    sparse, dense = [], []
+    for n, d in sizes:  # in turn, so that both see the VM at the same speed
+        sparse.append(render_run(n, d))
+        dense.append(render_run(n, d, sparse=False))
+    render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
+    render4["sensing"] = "render"
+    thesis_rig = dict(render4, uvdar_rig="left-right")  # the thesis' two fisheyes
+    four = {"four_uvdar_one_nocomm_render": timed(parse(render4)),
+            "four_uvdar_one_nocomm_render_two_cameras": timed(parse(thesis_rig)), "cnn_predator": cnn_run()}
+    after = naive_fps()
+    naive = 0.5 * (before + after)
+    for s, d in zip(sparse, dense):
+        s["speed_vs_dense"] = s["real_time_factor"] / d["real_time_factor"]
+        s["target_scale"] = naive / 500.0  # the targets hold where the naive pipeline does 500 frames/s
+    return {**four, "render_scaling": sparse, "render_scaling_dense": dense, "naive_fps_one_core": naive,
+            "naive_fps_before_after": [before, after],
+            "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "
+                            "generated 20-bit codes of cyclic Hamming distance 3"}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--render-only", action="store_true",
+                    help="only the render-sensing rows, merged into the existing --out file")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_sim.json"))
     args = ap.parse_args(argv)
+    render_sizes = [(4, 10.0), (10, 3.0), (30, 1.0), (100, 0.5)]
+    if args.quick:
+        render_sizes = [(4, 3.0), (10, 1.0), (30, 0.3)]
+    if args.render_only:
+        result = json.loads(args.out.read_text()) if args.out.is_file() else {}
+        result.pop("machine", None)
+        result.update(render_rows(render_sizes))
+        write_result(args.out, result)
+        return 0
     sizes = [(10, 20.0), (100, 10.0), (1000, 3.0), (10000, 1.0)]
     if args.quick:
         sizes = [(10, 10.0), (100, 5.0), (1000, 1.0)]
@@ -133,22 +219,12 @@ def main(argv: list[str] | None = None) -> int:
     model4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     model4["sensing"] = "model"  # the scenario's default is render sensing (timed below)
     uvdar4 = timed(parse(model4))
-    render = [render_run(n, d) for n, d in ([(4, 10.0), (10, 3.0), (30, 1.0), (100, 0.5)] if not args.quick
-                                            else [(4, 3.0), (10, 1.0), (30, 0.3)])]
-    render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
-    render4["sensing"] = "render"
-    thesis_rig = dict(render4, uvdar_rig="left-right")  # the thesis' two fisheyes
     result = {"scaling": rows, "matlab_50": matlab, "vmas_flocking_50": vmas, "as_a_user_runs_it": as_user,
               "vs_vmas": ({r["scenario"]: r["real_time_factor"] / vmas["real_time_factor"] for r in as_user}
                           if vmas else None),
               "topological_scaling": topo,
               "topological_cost_ratio_1000_vs_50": topo[1]["s_per_mav_step"] / topo[0]["s_per_mav_step"],
-              "four_uvdar_one_nocomm_model": uvdar4,
-              "four_uvdar_one_nocomm_render": timed(parse(render4)),
-              "four_uvdar_one_nocomm_render_two_cameras": timed(parse(thesis_rig)), "render_scaling": render,
-              "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "
-                              "generated 20-bit codes of cyclic Hamming distance 3",
-              "quick": args.quick}
+              "four_uvdar_one_nocomm_model": uvdar4, **render_rows(render_sizes), "quick": args.quick}
     write_result(args.out, result)
     return 0
 

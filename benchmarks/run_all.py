@@ -228,12 +228,20 @@ def headline(out: Path) -> list[str]:
             ratio = sim["topological_cost_ratio_1000_vs_50"]
             rows.append(_row("cost per MAV-step, 1,000 against 50 MAVs (topological neighbourhood)", "<= 3x",
                              f"{ratio:.2f}x", ratio <= 3.0, "bench_sim"))
+        scale = sim.get("naive_fps_one_core", 500.0) / 500.0  # the targets hold at 500 naive frames/s
+        if "cnn_predator" in sim:
+            rtf = sim["cnn_predator"]["real_time_factor"]
+            rows.append(_row("CNN predator sensing, `four-uvdar-one-nocomm`, one core",
+                             f">= 1x real time where naive OpenCV does 500 frames/s (here >= {scale:.2f}x)",
+                             f"{rtf:.2f}x", rtf >= scale, "bench_sim"))
         for r in sim.get("render_scaling", []):
             target = {10: 2.0, 30: 1.0, 100: 0.3}.get(r["mavs"])
             if target is not None:
+                naive = sim.get("naive_fps_one_core", 500.0)
                 rows.append(_row(f"render sensing, {r['mavs']} MAVs, one core",
-                                 f">= {target:g}x real time where naive OpenCV does 500 frames/s",
-                                 f"{r['real_time_factor']:.2f}x", r["real_time_factor"] >= target,
+                                 f">= {target:g}x real time where naive OpenCV does 500 frames/s "
+                                 f"(here {naive:.0f}: >= {target * scale:.2f}x)",
+                                 f"{r['real_time_factor']:.2f}x", r["real_time_factor"] >= target * scale,
                                  "bench_sim"))
     if not rows:
         return []
@@ -693,14 +701,31 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                "thesis' two fisheyes)" if "four_uvdar_one_nocomm_render_two_cameras" in sm else "")
             + " (one core).",
             "",
-            "| render sensing, MAVs | real time factor | render [s] | decode [s] | control and rest [s] |",
-            "|---|---|---|---|---|",
+        ]
+        dense = {r["mavs"]: r for r in sm.get("render_scaling_dense", [])}
+        if "naive_fps_one_core" in sm:
+            lines += [f"Render sensing with sparse frames (the lit blocks over the analytic background, "
+                      f"decoded without a full-frame pass: what the closed loop flies) beside dense frames "
+                      f"(every pixel rendered and decoded), in the same run; the naive OpenCV pipeline "
+                      f"did {sm['naive_fps_one_core']:.0f} frames/s on one rendered frame in it (the "
+                      f"targets hold at 500).", ""]
+        lines += [
+            "| render sensing, MAVs | real time factor | ms per camera frame | render [s] | decode [s] | "
+            "control and rest [s] | dense frames: real time factor | sparse / dense |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         lines += [
-            f"| {r['mavs']} | {r['real_time_factor']:.2f} | {r['render_s']:.1f} | {r['decode_s']:.1f} | "
-            f"{r['control_and_rest_s']:.1f} |"
+            f"| {r['mavs']} | {r['real_time_factor']:.2f} | {_f(r.get('ms_per_camera_frame'))} | "
+            f"{r['render_s']:.1f} | {r['decode_s']:.1f} | {r['control_and_rest_s']:.1f} | "
+            f"{_f(dense.get(r['mavs'], {}).get('real_time_factor'))} | {_f(r.get('speed_vs_dense'))} |"
             for r in sm["render_scaling"]
         ]
+        if "cnn_predator" in sm:
+            c = sm["cnn_predator"]
+            lines += ["", f"CNN predator sensing (`four-uvdar-one-nocomm`, the neighbours from the sensor "
+                          f"model, {c['simulated_s']:g} s): {c['real_time_factor']:.2f}x real time; "
+                          f"{c['frames']} RGB frames rendered in {c['render_s']:.1f} s and detected in "
+                          f"{c['detect_s']:.1f} s, the rest {c['rest_s']:.1f} s."]
         lines.append("")
     discussion = HERE / "discussion.md"  # the honest discussion, written against the last full run
     if discussion.is_file():

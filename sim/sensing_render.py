@@ -94,6 +94,11 @@ class Recorded:
 class UvdarRenderSensing(UvdarModelSensing):
     """Neighbours and the predator from rendered, decoded UV frames."""
 
+    # Frames rendered and decoded as the lit blocks over their analytic background
+    # (``uvdar.sparse``): the decoder's markers are those of the dense frames, at the cost of
+    # the LEDs in view instead of the pixels of the frame. False: dense frames.
+    sparse = True
+
     def __init__(self, sc_, channel, rng: np.random.Generator, control_dt: float) -> None:
         super().__init__(sc_, channel, rng, control_dt)
         # Neighbour velocities are finite differences (3.5) of what NeighbourMemory hands on,
@@ -237,7 +242,7 @@ class UvdarRenderSensing(UvdarModelSensing):
             for cam, renderer, decoder in zip(self.rig, self.renderers[i], self.decoders[i]):
                 est = None
                 t0 = time.perf_counter()
-                frames = renderer.render_batch(frame_times) if len(frame_times) else []
+                frames = renderer.render_batch(frame_times, sparse=self.sparse) if len(frame_times) else []
                 t1 = time.perf_counter()
                 for f in frames[:-1]:  # only the last frame's estimates reach the controller
                     decoder.update(f.image, int(round(f.t * FPS)), f.t)

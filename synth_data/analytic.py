@@ -17,10 +17,11 @@ the renderer fast enough for closed loops; ``render`` is a batch of one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import erf
 
@@ -28,6 +29,7 @@ from synth_data import occlusion
 from synth_data.core import Frame, LedTruth
 from synth_data.scene import Scene
 from uvdar.camera import MountedCamera
+from uvdar.sparse import SparseFrame
 
 Vec = NDArray[np.float64]
 
@@ -89,6 +91,82 @@ class LedGeometry:
     centres: Vec  # (f,t,m,3) m, the targets' hubs
 
 
+BLOCK = 16  # px, side of the blocks of a sparse frame
+
+
+@njit(cache=True)
+def _wrap16(x: int) -> int:
+    return ((x + 32768) & 0xFFFF) - 32768
+
+
+@njit(cache=True)
+def _noisy_values(noise: NDArray[np.int16], offset: int, vs: NDArray[np.int64], us: NDArray[np.int64],
+                  sigma4: NDArray[np.int16], bg64: NDArray[np.int16], out: NDArray[np.uint8]) -> None:
+    """``out[i]`` = ``_noisy_background``'s pixel at row ``vs[i]``, column ``us[i]``:
+    (16 N)(4 sigma) + 64 bg + 32 in int16 (wrapping as numpy's int16 does), >> 6, clipped to 0-255."""
+    w = sigma4.shape[1]
+    for i in range(len(vs)):
+        v, u = vs[i], us[i]
+        x = _wrap16(np.int64(noise[offset + v * w + u]) * np.int64(sigma4[v, u]))
+        x = _wrap16(x + np.int64(bg64[v, u])) >> 6
+        out[i] = min(max(x, 0), 255)
+
+
+@njit(cache=True)
+def _noisy_grid(noise: NDArray[np.int16], offset: int, v0: int, u0: int, step: int, sigma4: NDArray[np.int16],
+                bg64: NDArray[np.int16], out: NDArray[np.uint8]) -> None:
+    """``_noisy_values`` on the grid ``out`` ``(m0, m1)`` of rows ``v0 + step i``, columns
+    ``u0 + step j``, row by row."""
+    m0, m1 = out.shape
+    w = sigma4.shape[1]
+    for i in range(m0):
+        v = v0 + step * i
+        row = offset + v * w
+        for j in range(m1):
+            u = u0 + step * j
+            x = np.int32(noise[row + u]) * np.int32(sigma4[v, u])
+            x = ((x + 32768) & 0xFFFF) - 32768
+            x = ((x + np.int32(bg64[v, u]) + 32768) & 0xFFFF) - 32768
+            x >>= 6
+            out[i, j] = min(max(x, 0), 255)
+
+
+@dataclass(frozen=True, eq=False)
+class NoisyBase:
+    """The analytic background of one frame with its read and shot noise, at any pixels: the
+    values ``_noisy_background`` writes there (the same fixed-point arithmetic, int16)."""
+
+    noise: NDArray[np.int16]  # the renderer's unit noise x 16 (2 h w,)
+    offset: int  # where the frame's window of it starts
+    bg64: NDArray[np.int16]  # (h,w) background in 1/64 DN, + 32
+    sigma4: NDArray[np.int16]  # (h,w) noise sigma in 1/4 DN
+    peak: int  # DN, the highest value it takes at any pixel
+
+    def __call__(self, vs: NDArray[np.int64], us: NDArray[np.int64]) -> NDArray[np.uint8]:
+        vs, us = np.broadcast_arrays(np.asarray(vs, np.int64), np.asarray(us, np.int64))
+        out = np.empty(vs.shape, np.uint8)
+        _noisy_values(self.noise, self.offset, np.ascontiguousarray(vs).reshape(-1),
+                      np.ascontiguousarray(us).reshape(-1), self.sigma4, self.bg64, out.reshape(-1))
+        return out
+
+    def grid(self, v0: int, u0: int, step: int, count: tuple[int, int]) -> NDArray[np.uint8]:
+        """Its values on a regular grid (``SparseFrame.at_grid``)."""
+        out = np.empty(count, np.uint8)
+        _noisy_grid(self.noise, self.offset, v0, u0, step, self.sigma4, self.bg64, out)
+        return out
+
+    @staticmethod
+    def peak_of(bg64: NDArray[np.int16], sigma4: NDArray[np.int16]) -> int:
+        """The highest value over all pixels and noise draws (|noise| <= 128); 255 where the
+        int16 sum could wrap."""
+        top = 128 * sigma4.astype(np.int32) + bg64
+        if top.size == 0:
+            return 0
+        if int(top.max()) > np.iinfo(np.int16).max:
+            return 255
+        return int(np.clip(int(top.max()) >> 6, 0, 255))
+
+
 def camera_pose(scene: Scene, cam: MountedCamera, t: Vec) -> tuple[Vec, Vec]:
     """World rotation ``(T,3,3)`` (camera axes as columns) and centre ``(T,3)`` of a rig camera."""
     p, R = scene.observer.pose(t)
@@ -134,6 +212,7 @@ class AnalyticRenderer:
         self._bg_key: tuple | None = None
         self._bg64 = np.zeros((self.height, self.width), np.int16)
         self._sigma4 = np.zeros((self.height, self.width), np.int16)
+        self._bg_peak = 0
         self._sun: NDArray[np.uint8] | None = None
         owner, led = scene.led_table()
         self._led = led
@@ -163,6 +242,7 @@ class AnalyticRenderer:
         sigma = np.minimum(np.sqrt(s.read_noise**2 + s.gain * level), 24.0)
         self._bg64 = np.round(level * 64.0 + 32.0).astype(np.int16)
         self._sigma4 = np.round(sigma * 4.0).astype(np.int16)
+        self._bg_peak = NoisyBase.peak_of(self._bg64, self._sigma4)
         self._bg_key = None
 
     def _noisy_background(self, out: NDArray[np.uint8], work: NDArray[np.int16]) -> None:
@@ -199,9 +279,9 @@ class AnalyticRenderer:
         axes = axes.reshape(n_f, n_t, n, 3)
         on = on.reshape(n_f, n_t, n)
         rel = pos - c_w[:, :, None, :]
-        xyz = np.einsum("ftji,ftnj->ftni", R_wc, rel)  # R_wc^T rel
-        dist = np.linalg.norm(rel, axis=3)
-        cos_a = -np.einsum("ftni,ftni->ftn", axes, rel) / np.maximum(dist, 1e-9)
+        xyz = rel @ R_wc  # R_wc^T rel, per LED
+        dist = np.sqrt(np.sum(rel * rel, axis=3))
+        cos_a = -np.sum(axes * rel, axis=3) / np.maximum(dist, 1e-9)
         uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, n_t, n, 2)
         facing = cos_a > 0
         cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
@@ -281,12 +361,13 @@ class AnalyticRenderer:
 
     # --- drawing ---------------------------------------------------------------------
 
-    def _splat(self, images: NDArray[np.uint8], src: Sources, sigma: float, halo: bool) -> None:
-        """Add the sources' PSFs (and shot noise) into the ``(f,h,w)`` images in place."""
+    def _deposits(self, src: Sources, sigma: float, halo: bool) -> tuple[NDArray[np.int64], Vec] | None:
+        """What the sources' PSFs (with shot noise) add to the frames: flat pixel indices
+        ``f * h * w + row * w + column`` (sorted, unique) and the DN each receives; None if nothing."""
         total = src.flux.sum(axis=2)  # (f,n)
         frame_of, which = np.nonzero(total > 0.5)
         if len(which) == 0:
-            return
+            return None
         uv = np.nan_to_num(src.uv[frame_of, which])  # (k,s,2)
         flux = src.flux[frame_of, which]  # (k,s)
         s = self.sensor
@@ -322,31 +403,87 @@ class AnalyticRenderer:
         signal = signal + np.sqrt(s.gain * signal) * self.rng.standard_normal(signal.shape)
         idx = (frame_of[kk[inside]] * self.height + rows[inside]) * self.width + cols[inside]
         uniq, inv = np.unique(idx, return_inverse=True)
-        add = np.bincount(inv, weights=signal)
-        flat = images.reshape(-1)
-        flat[uniq] = np.clip(flat[uniq] + np.round(add), 0, 255).astype(np.uint8)
+        return uniq, np.bincount(inv, weights=signal)
 
-    def render_batch(self, t: ArrayLike) -> list[Frame]:
-        """Frames whose exposures are centred at the times ``t`` ``(f,)`` (s)."""
+    def _splat(self, images: NDArray[np.uint8], src: Sources, sigma: float, halo: bool) -> None:
+        """Add the sources' PSFs (and shot noise) into the ``(f,h,w)`` images in place."""
+        drawn = self._deposits(src, sigma, halo)
+        if drawn is not None:
+            flat = images.reshape(-1)
+            flat[drawn[0]] = np.clip(flat[drawn[0]] + np.round(drawn[1]), 0, 255).astype(np.uint8)
+
+    def render_batch(self, t: ArrayLike, sparse: bool = False) -> list[Frame]:
+        """Frames whose exposures are centred at the times ``t`` ``(f,)`` (s). With ``sparse``,
+        each image is a ``SparseFrame``: only the blocks light was drawn into, over the noisy
+        background that fills the rest of the dense frame; its pixels are those of the dense
+        render (same seed), and no full-frame pass is made (a scene with the sun is drawn dense)."""
+        if sparse and self.scene.distractors.sun_direction is not None:
+            return [replace(f, image=SparseFrame.whole(f.image)) for f in self.render_batch(t)]
         times = self.exposure_times(t)
         n_f, n_t = times.shape
         R_wc, c_w = camera_pose(self.scene, self.camera, times.ravel())
         R_wc, c_w = R_wc.reshape(n_f, n_t, 3, 3), c_w.reshape(n_f, n_t, 3)
-        images = np.empty((n_f, self.height, self.width), np.uint8)
-        work = np.empty((self.height, self.width), np.int16)
+        images = np.empty((0 if sparse else n_f, self.height, self.width), np.uint8)
+        work = np.empty((0, 0) if sparse else (self.height, self.width), np.int16)
+        bases = []
         for k in range(n_f):
             self._background(R_wc[k, 0].T @ np.array([0.0, 0.0, 1.0]))
-            self._noisy_background(images[k], work)
+            if sparse:  # the same draw as _noisy_background's
+                bases.append(NoisyBase(self._noise, int(self.rng.integers(0, self.height * self.width)),
+                                       self._bg64, self._sigma4, self._bg_peak))
+            else:
+                self._noisy_background(images[k], work)
         sources, truths = self.led_sources(times, R_wc, c_w)
-        self._splat(images, sources, self.sensor.psf_sigma, halo=True)
-        if len(self.scene.distractors.glints):
-            self._splat(images, self.glint_sources(R_wc[:, 0], c_w[:, 0]), self.sensor.psf_sigma * 1.5,
-                        halo=False)
-        if self.scene.distractors.sun_direction is not None:
-            for image, uv in zip(images, self.sun_pixels(R_wc[:, 0])):
-                self._draw_sun(image, uv)
-        return [Frame(image=images[k], truth=truths[k], t=float(times[k, 0]), camera=self.camera.name)
+        glints = self.glint_sources(R_wc[:, 0], c_w[:, 0]) if len(self.scene.distractors.glints) else None
+        if sparse:
+            drawn = [self._deposits(sources, self.sensor.psf_sigma, halo=True)]
+            if glints is not None:
+                drawn.append(self._deposits(glints, self.sensor.psf_sigma * 1.5, halo=False))
+            frames = self._sparse_frames(bases, [d for d in drawn if d is not None])
+        else:
+            self._splat(images, sources, self.sensor.psf_sigma, halo=True)
+            if glints is not None:
+                self._splat(images, glints, self.sensor.psf_sigma * 1.5, halo=False)
+            if self.scene.distractors.sun_direction is not None:
+                for image, uv in zip(images, self.sun_pixels(R_wc[:, 0])):
+                    self._draw_sun(image, uv)
+            frames = list(images)
+        return [Frame(image=frames[k], truth=truths[k], t=float(times[k, 0]), camera=self.camera.name)
                 for k in range(n_f)]
+
+    def _sparse_frames(self, bases: list[NoisyBase], drawn: list[tuple[NDArray[np.int64], Vec]]
+                       ) -> list[SparseFrame]:
+        """One ``SparseFrame`` per base: the blocks that ``drawn`` (``_deposits``' outputs, added
+        in turn with saturation, as ``_splat`` adds them) reaches, over the frame's base."""
+        h, w, b = self.height, self.width, BLOCK
+        gr, gc = -(-h // b), -(-w // b)
+        per_frame = gr * gc
+        idx = np.concatenate([d[0] for d in drawn]) if drawn else np.zeros(0, np.int64)
+        f, pix = np.divmod(idx, h * w)
+        r, c = np.divmod(pix, w)
+        keys = np.unique(f * per_frame + (r // b) * gc + c // b)  # sorted: by frame, raster order
+        bf, rest = np.divmod(keys, per_frame)
+        br, bc = np.divmod(rest, gc)
+        ar = np.arange(b)
+        vs = np.minimum(br[:, None, None] * b + ar[None, :, None], h - 1)  # beyond the edge: ignored
+        us = np.minimum(bc[:, None, None] * b + ar[None, None, :], w - 1)
+        vs, us = np.broadcast_arrays(vs, us)
+        pixels = np.empty((len(keys), b, b), np.uint8)
+        bounds = np.searchsorted(bf, np.arange(len(bases) + 1))
+        for k, base in enumerate(bases):
+            lo, hi = bounds[k], bounds[k + 1]
+            if hi > lo:
+                pixels[lo:hi] = base(vs[lo:hi], us[lo:hi])
+        flat = pixels.reshape(-1)
+        for uniq, add in drawn:
+            f, pix = np.divmod(uniq, h * w)
+            r, c = np.divmod(pix, w)
+            slot = np.searchsorted(keys, f * per_frame + (r // b) * gc + c // b)
+            at = slot * (b * b) + (r % b) * b + c % b
+            flat[at] = np.clip(flat[at] + np.round(add), 0, 255).astype(np.uint8)
+        return [SparseFrame((h, w), b, br[bounds[k]:bounds[k + 1]], bc[bounds[k]:bounds[k + 1]],
+                            pixels[bounds[k]:bounds[k + 1]], base, base.peak)
+                for k, base in enumerate(bases)]
 
     def render(self, t: float) -> Frame:
         """The frame whose exposure is centred at ``t`` (s)."""

@@ -8,6 +8,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from uvdar.sparse import SparseFrame
+
 Vec = NDArray[np.float64]
 
 
@@ -45,7 +47,7 @@ class LedTruth:
 class Frame:
     """One rendered camera frame and its truth."""
 
-    image: NDArray[np.uint8]  # (height, width)
+    image: NDArray[np.uint8] | SparseFrame  # (height, width); a SparseFrame from render_batch(sparse=True)
     truth: LedTruth
     t: float  # s, mid-exposure
     camera: str

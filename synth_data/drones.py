@@ -47,7 +47,11 @@ class DroneModel:
     apparent_radius: float = 0.0  # half the horizontal silhouette width, mean over viewing yaw (m)
 
     def trimesh(self):
-        """The model as one ``trimesh.Trimesh`` with per-face colours."""
+        """The model as one ``trimesh.Trimesh`` with per-face colours (built once per model and
+        shared by every call: read it, do not modify it)."""
+        cached = self.__dict__.get("_trimesh")
+        if cached is not None:
+            return cached
         import trimesh
 
         meshes = []
@@ -60,7 +64,9 @@ class DroneModel:
             rgba = np.array([*part.colour, 1.0]) * 255
             m.visual.face_colors = np.tile(rgba.astype(np.uint8), (len(m.faces), 1))
             meshes.append(m)
-        return trimesh.util.concatenate(meshes)
+        mesh = trimesh.util.concatenate(meshes)
+        object.__setattr__(self, "_trimesh", mesh)
+        return mesh
 
 
 def _translate(x: float, y: float, z: float) -> Vec:

@@ -7,6 +7,7 @@ All arrays in the world frame, metres. Segment ``i`` runs from ``origins[i]`` to
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 Vec = NDArray[np.float64]
@@ -22,17 +23,38 @@ def blocked_by_spheres(origins: Vec, ends: Vec, centres: Vec, radius: float) -> 
     spheres seen by each segment)? A sphere holding the segment's origin is ignored."""
     if centres.shape[1] == 0 or len(ends) == 0:
         return np.zeros(len(ends), dtype=bool)
-    d = ends - origins  # (n,3)
-    f = origins[:, None, :] - centres  # (n,m,3)
-    a = np.einsum("ij,ij->i", d, d)[:, None]  # (n,1)
-    b = 2.0 * np.einsum("ij,imj->im", d, f)  # (n,m)
-    c = np.einsum("imj,imj->im", f, f) - radius**2
-    disc = b * b - 4 * a * c
-    ok = (disc >= 0) & (c >= 0)
-    root = np.sqrt(np.where(ok, disc, 0.0))
-    a = np.maximum(a, _EPS)
-    hit = ok & (_in_open_segment((-b - root) / (2 * a)) | _in_open_segment((-b + root) / (2 * a)))
-    return hit.any(axis=1)
+    return _spheres(np.ascontiguousarray(origins, np.float64), np.ascontiguousarray(ends, np.float64),
+                    np.ascontiguousarray(centres, np.float64), float(radius))
+
+
+@njit(cache=True)
+def _spheres(origins: Vec, ends: Vec, centres: Vec, radius: float) -> NDArray[np.bool_]:
+    """``blocked_by_spheres``: per segment and sphere, the roots of |o + s d - c|^2 = r^2 in the
+    open segment (the first sphere that blocks ends the segment's loop)."""
+    n, m = centres.shape[0], centres.shape[1]
+    out = np.zeros(n, dtype=np.bool_)
+    r2 = radius * radius
+    for i in range(n):
+        dx, dy, dz = ends[i, 0] - origins[i, 0], ends[i, 1] - origins[i, 1], ends[i, 2] - origins[i, 2]
+        a = dx * dx + dy * dy + dz * dz
+        a_safe = max(a, _EPS)
+        for k in range(m):
+            fx = origins[i, 0] - centres[i, k, 0]
+            fy = origins[i, 1] - centres[i, k, 1]
+            fz = origins[i, 2] - centres[i, k, 2]
+            c = fx * fx + fy * fy + fz * fz - r2
+            if c < 0:  # the origin inside: ignored
+                continue
+            b = 2.0 * (dx * fx + dy * fy + dz * fz)
+            disc = b * b - 4 * a * c
+            if disc < 0:
+                continue
+            root = np.sqrt(disc)
+            s0, s1 = (-b - root) / (2 * a_safe), (-b + root) / (2 * a_safe)
+            if (s0 > _EPS and s0 < 1.0 - 1e-6) or (s1 > _EPS and s1 < 1.0 - 1e-6):
+                out[i] = True
+                break
+    return out
 
 
 def blocked_by_cylinders(origins: Vec, ends: Vec, cylinders: Vec) -> NDArray[np.bool_]:

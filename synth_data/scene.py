@@ -211,16 +211,24 @@ class Scene:
         """All LEDs at times ``t`` ``(T,)``: positions ``(T,n,3)``, axes ``(T,n,3)``,
         on/off ``(T,n)`` and the MAV centres ``(T,m,3)`` of the targets."""
         tt = np.atleast_1d(np.asarray(t, float))
+        key = tt.tobytes()
+        last = self.__dict__.get("_leds_cache")
+        if last is not None and last[0] == key:  # the rig's cameras ask for the same instants
+            return last[1]
         st = self._stack
         poses = [tg.trajectory.pose(tt) for tg in self.targets]
         centres = np.stack([p for p, _ in poses], axis=1)  # (T,m,3)
         R = np.stack([r for _, r in poses], axis=1)[:, st["owner"]]  # (T,n,3,3)
-        pos = centres[:, st["owner"]] + np.einsum("tnij,nj->tni", R, st["position"])
-        axes = np.einsum("tnij,nj->tni", R, st["direction"])
+        pos = centres[:, st["owner"]] + (R @ st["position"][:, :, None])[..., 0]
+        axes = (R @ st["direction"][:, :, None])[..., 0]
         t_led = tt[:, None] + st["clock_offset"][None, :]
         active = (t_led >= st["active_from"]) & (t_led < st["active_until"])
         code = np.where(active, st["active"], st["identity"])
-        return pos, axes, self.codebook.codes.is_on(code, t_led), centres
+        out = (pos, axes, self.codebook.codes.is_on(code, t_led), centres)
+        for a in out:
+            a.flags.writeable = False  # shared by the cameras that ask
+        object.__setattr__(self, "_leds_cache", (key, out))
+        return out
 
     def code_of(self, t: float) -> NDArray[np.int64]:
         """Code index shown by each LED ``(n,)`` at time ``t`` (camera clock)."""
@@ -236,3 +244,4 @@ class Scene:
         rows = st["owner"] == index
         st["active_from"][rows] = start
         st["active_until"][rows] = end
+        object.__setattr__(self, "_leds_cache", None)

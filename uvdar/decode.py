@@ -22,6 +22,7 @@ from uvdar.camera.table import bearing_table
 from uvdar.detect import Background, Blobs, DetectParams, find_blobs, find_fast_ring
 from uvdar.markers import CodeSet, LedLayout
 from uvdar.pose import Photometry, SpreadModel, estimate_positions
+from uvdar.sparse import SparseFrame
 from uvdar.timing import FrameClock
 from uvdar.track import MarkerTracker, TrackerParams, make_matcher
 
@@ -198,7 +199,7 @@ class UvdarDecoder:
         self._groups: tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]] = (
             [], np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
-    def detect(self, image: NDArray[np.uint8]) -> Blobs:
+    def detect(self, image: NDArray[np.uint8] | SparseFrame) -> Blobs:
         """Markers of one frame with the configured detector."""
         p = self.params
         if image.shape != (self.camera.height, self.camera.width):
@@ -254,22 +255,22 @@ class UvdarDecoder:
             self._label[int(ids[i])] = label
         return [labels[i] for i in members.tolist()]
 
-    def process(self, image: NDArray[np.uint8], frame: int, t: float) -> TargetEstimates:
+    def process(self, image: NDArray[np.uint8] | SparseFrame, frame: int, t: float) -> TargetEstimates:
         """Decode one frame (in order of time ``t``, s): the targets' estimates at it.
         ``frame`` labels the estimates (the frame's index in the input)."""
         if self.clock.advance(t):
             self._groups = self._follow(image)
         return self._estimate(frame, t)
 
-    def update(self, image: NDArray[np.uint8], frame: int, t: float | None = None) -> None:
+    def update(self, image: NDArray[np.uint8] | SparseFrame, frame: int, t: float | None = None) -> None:
         """Follow the markers of one frame without estimating positions: for the frames of a
         batch whose estimates nobody reads (the tracks and codes come out as with ``process``).
         ``t`` defaults to ``frame / fps``."""
         if self.clock.advance(frame / self.fps if t is None else t):
             self._groups = self._follow(image)
 
-    def _follow(self, image: NDArray[np.uint8]) -> tuple[list[tuple[int, int]], NDArray[np.int64],
-                                                        NDArray[np.int64]]:
+    def _follow(self, image: NDArray[np.uint8] | SparseFrame
+                ) -> tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]]:
         """Detection, tracking, code matching and instance labels of the frame at the clock's
         grid frame. Returns the (target, instance) keys in order, the tracker rows of their
         markers one key after another, and where each key's rows start (``(keys+1,)``)."""

@@ -13,7 +13,10 @@ the brighter marker's light, not a marker of its own.
 
 The cost of a frame is bounded whatever it shows: a few full-frame passes of OpenCV
 (threshold, count), a labelling of the bright pixels that is sparse while they are few
-and one OpenCV pass when they are many, and at most ``max_markers`` markers out.
+and one OpenCV pass when they are many, and at most ``max_markers`` markers out. A sparse
+frame (``uvdar.sparse.SparseFrame``: the lit blocks over a base that stays below the
+threshold) costs no full-frame pass: the grid's samples and the noise are read where they
+lie, the bright pixels only in its blocks; the markers are those of its dense frame.
 
 Frames are ``(h, w)`` uint8; pixels ``(u, v)`` = (column, row), centres at integers; DN.
 """
@@ -28,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uvdar import kernels
+from uvdar.sparse import SparseFrame
 
 Vec = NDArray[np.float64]
 
@@ -109,7 +113,8 @@ class Background:
         return float(np.count_nonzero(self.threshold < 255)) / self.threshold.size
 
 
-def estimate_background(image: NDArray[np.uint8], params: DetectParams = DetectParams()) -> Background:
+def estimate_background(image: NDArray[np.uint8] | SparseFrame,
+                        params: DetectParams = DetectParams()) -> Background:
     """The background of a ``(h, w)`` uint8 frame on a grid of ``params.tile`` px cells.
 
     One sample per cell (its centre pixel), a 3x3 grey opening of the samples (a marker or
@@ -118,22 +123,77 @@ def estimate_background(image: NDArray[np.uint8], params: DetectParams = DetectP
     (so that a sun disc's rim, which the grid resolves to a cell, is not a marker) plus the
     rise, floored at ``params.threshold``. The noise sigma is the median absolute difference
     of horizontally adjacent pixels on a sparser grid (1.4826 / sqrt 2 of it)."""
-    img = np.asarray(image)
+    sparse = isinstance(image, SparseFrame)
+    img = image if sparse else np.asarray(image)
     h, w = img.shape
     t = params.tile
     half = t // 2
-    samples = np.ascontiguousarray(img[half::t, half::t])
+    if sparse:
+        samples = img.at_grid(half, half, t, (len(range(half, h, t)), len(range(half, w, t))))
+        noise = _noise_sigma_sparse(img, half, 2 * t)
+    else:
+        samples = np.ascontiguousarray(img[half::t, half::t])
+        noise = kernels.noise_sigma(img, half, 2 * t)
     rows, cols = -(-h // t), -(-w // t)
     if samples.shape != (rows, cols):  # a last partial cell without a centre pixel: its edge
         samples = np.pad(samples, ((0, rows - samples.shape[0]), (0, cols - samples.shape[1])), mode="edge")
     opened = cv2.dilate(cv2.erode(samples, _K3), _K3)
-    noise = kernels.noise_sigma(img, half, 2 * t)
     rise = int(np.ceil(max(params.contrast, params.noise_k * noise)))
     threshold = np.maximum(cv2.dilate(opened, _K3).astype(np.int16) + rise, params.threshold).astype(np.int16)
     # The level markers are weighed above: the samples' 3x3 median, unbiased on a noisy
     # background (the opening's min-then-max sits below its mean by about a sigma).
     return Background(level=cv2.medianBlur(samples, 3), threshold=threshold, noise=noise, tile=t,
                       samples=samples)
+
+
+def _noise_sigma_sparse(frame: SparseFrame, start: int, step: int) -> float:
+    """``kernels.noise_sigma`` of a sparse frame: the same pixel pairs, read where they lie."""
+    h, w = frame.shape
+    count = (len(range(start, h, step)), len(range(start, w - 1, step)))
+    d = np.abs(frame.at_grid(start, start, step, count).astype(np.int16)
+               - frame.at_grid(start, start + 1, step, count)).ravel()
+    if d.size == 0:
+        return 0.0
+    return 1.4826 / np.sqrt(2.0) * float(np.partition(d, d.size // 2)[d.size // 2])
+
+
+def _bright_sparse(frame: SparseFrame, params: DetectParams, background: Background | None, label: bool
+                   ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background
+                              ] | None:
+    """``_bright_pixels`` of a sparse frame from its blocks alone, or None where the dense frame
+    must be read (its base may rise above the threshold; more bright pixels than a sparse
+    labelling takes). Each branch mirrors the dense one, so pixels, labels and counts agree."""
+    none = np.zeros(0, np.int64)
+    bg = background if background is not None else estimate_background(frame, params)
+    lowest = int(bg.threshold.min())
+    if lowest >= 255:
+        return none, none, 0, none, bg
+    if frame.base_peak > lowest:
+        return None
+    varies = int(bg.threshold.max()) > lowest
+    many = (varies and bg.samples is not None
+            and np.count_nonzero(bg.samples > lowest) * bg.tile**2 > params.sparse_limit)
+    v, u, vals = kernels.bright_in_blocks(frame.rows, frame.cols, frame.pixels, *frame.shape, lowest)
+    count = params.sparse_limit + 1 if many else len(v)
+    if count > params.sparse_limit and varies:  # the dense frame's per-pixel comparison
+        keep = vals > np.minimum(bg.threshold, 255)[v // bg.tile, u // bg.tile]
+        v, u, vals = v[keep], u[keep], vals[keep]
+        count = len(v)
+        varies = False
+    if count > params.sparse_limit:  # the dense frame labels these with OpenCV
+        return None
+    size = frame.size
+    cluttered = count > params.max_bright * size
+    bg = replace(bg, bright=count / size, cluttered=cluttered)
+    if count == 0 or cluttered:
+        return none, none, 0, none, bg
+    if varies:
+        keep = vals > bg.threshold[v // bg.tile, u // bg.tile]
+        u, v = u[keep], v[keep]
+    if not label:
+        return u, v, 0, none, bg
+    n, lab = kernels.components(u, v)
+    return u, v, n, lab, bg
 
 
 def _upsample(cells: NDArray[np.uint8], tile: int, h: int, w: int) -> NDArray[np.uint8]:
@@ -151,6 +211,12 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
     (count, label per pixel: 0-based, numbered in raster order of each component's first pixel;
     with ``label`` False, 0 and no labels) and the frame's background. ``hint``: the lowest
     threshold of the frame before (a decoder's), where this frame's likely lies."""
+    if isinstance(img, SparseFrame):
+        if mask is None:
+            got = _bright_sparse(img, params, background, label)
+            if got is not None:
+                return got
+        img = img.dense()
     h, w = img.shape
     none = np.zeros(0, np.int64)
     # A threshold first: it streams the frame into the cache, which the background's sparse
@@ -222,7 +288,7 @@ def _select(cent: Vec, sums: Vec, area: NDArray[np.int64], keep: NDArray[np.bool
     return Blobs(uv[real], s[real], a[real])
 
 
-def find_blobs(image: NDArray[np.uint8], params: DetectParams = DetectParams(),
+def find_blobs(image: NDArray[np.uint8] | SparseFrame, params: DetectParams = DetectParams(),
                mask: NDArray[np.bool_] | None = None, min_peak: int | None = None,
                background: Background | None = None, hint: int | None = None) -> tuple[Blobs, Background]:
     """Connected components (8-connected) of the pixels above the local threshold, with
@@ -230,11 +296,12 @@ def find_blobs(image: NDArray[np.uint8], params: DetectParams = DetectParams(),
     Components larger than ``max_area`` px are rejected, glare fragments dropped. Returns the
     markers and the frame's background (for its headroom). ``hint`` (DN): the lowest threshold
     of the frame before, which saves a pass over a steady background (the result is the same)."""
-    img = np.asarray(image)
+    img = image if isinstance(image, SparseFrame) else np.asarray(image)
     us, vs, n, lab, bg = _bright_pixels(img, params, mask, background, hint=hint)
     if n == 0:
         return Blobs.empty(), bg
-    cent, sums, area, peak = kernels.measure(img, bg.level, bg.tile, us, vs, lab, n)
+    values = img.at(vs, us) if isinstance(img, SparseFrame) else img[vs, us]
+    cent, sums, area, peak = kernels.measure(values, bg.level, bg.tile, us, vs, lab, n)
     keep = area <= params.max_area
     if min_peak is not None:
         keep &= peak >= min_peak
@@ -249,7 +316,7 @@ def _ring(radius: int) -> NDArray[np.int64]:
     return pts
 
 
-def find_fast_ring(image: NDArray[np.uint8], params: DetectParams = DetectParams(),
+def find_fast_ring(image: NDArray[np.uint8] | SparseFrame, params: DetectParams = DetectParams(),
                    mask: NDArray[np.bool_] | None = None, background: Background | None = None,
                    hint: int | None = None) -> tuple[Blobs, Background]:
     """The real UVDAR's marker test on the local threshold: a pixel above its cell's threshold
@@ -257,7 +324,7 @@ def find_fast_ring(image: NDArray[np.uint8], params: DetectParams = DetectParams
     background (at least ``threshold / 2``); touching hits merge into one marker at their
     intensity-weighted centroid. Blobs wider than the ring fail the test (as on the real
     system). Returns the markers and the frame's background; ``hint`` as for ``find_blobs``."""
-    img = np.asarray(image)
+    img = image.dense() if isinstance(image, SparseFrame) else np.asarray(image)  # the ring reads around
     h, w = img.shape
     us, vs, n, _, bg = _bright_pixels(img, params, mask, background, label=False, hint=hint)
     radius = params.ring_radius
@@ -270,7 +337,7 @@ def find_fast_ring(image: NDArray[np.uint8], params: DetectParams = DetectParams
         return Blobs.empty(), bg
     hu, hv = us[hit], vs[hit]
     n, lab = kernels.components(hu, hv)
-    cent, sums, area, _ = kernels.measure(img, bg.level, bg.tile, hu, hv, lab, n)
+    cent, sums, area, _ = kernels.measure(img[hv, hu], bg.level, bg.tile, hu, hv, lab, n)
     return _select(cent, sums, area, np.ones(n, dtype=bool), params), bg
 
 
@@ -283,9 +350,9 @@ def _params(threshold: int | None, max_area: int | None, params: DetectParams | 
     return p
 
 
-def detect_blobs(image: NDArray[np.uint8], threshold: int | None = None, max_area: int | None = None,
-                 min_peak: int | None = None, mask: NDArray[np.bool_] | None = None,
-                 params: DetectParams | None = None) -> Blobs:
+def detect_blobs(image: NDArray[np.uint8] | SparseFrame, threshold: int | None = None,
+                 max_area: int | None = None, min_peak: int | None = None,
+                 mask: NDArray[np.bool_] | None = None, params: DetectParams | None = None) -> Blobs:
     """The markers of one ``(h, w)`` uint8 frame by connected components against the local
     background (``find_blobs``). ``threshold`` (DN, the absolute floor) and ``max_area`` (px)
     override those of ``params`` (default ``DetectParams()``, which suits any background)."""

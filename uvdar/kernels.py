@@ -72,11 +72,12 @@ def components(us: NDArray[np.int64], vs: NDArray[np.int64]) -> tuple[int, NDArr
 
 
 @njit(cache=True)
-def measure(img: NDArray[np.uint8], level: NDArray[np.uint8], tile: int, us: NDArray[np.int64],
+def measure(values: NDArray[np.uint8], level: NDArray[np.uint8], tile: int, us: NDArray[np.int64],
             vs: NDArray[np.int64], labels: NDArray[np.int64], count: int
             ) -> tuple[Vec, Vec, NDArray[np.int64], NDArray[np.int64]]:
-    """Per component: intensity-weighted centroid ``(n,2)`` (weights: the pixel above its
-    cell's background, + 1e-6), summed weight (DN), area (px) and peak (DN)."""
+    """Per component of the pixels ``us, vs`` (values ``values``, same length): intensity-weighted
+    centroid ``(n,2)`` (weights: the pixel above its cell's background, + 1e-6), summed weight
+    (DN), area (px) and peak (DN)."""
     sums = np.zeros(count)
     su = np.zeros(count)
     sv = np.zeros(count)
@@ -84,7 +85,7 @@ def measure(img: NDArray[np.uint8], level: NDArray[np.uint8], tile: int, us: NDA
     peak = np.zeros(count, dtype=np.int64)
     for i in range(len(us)):
         u, v, k = us[i], vs[i], labels[i]
-        value = np.int64(img[v, u])
+        value = np.int64(values[i])
         w = max(float(value) - float(level[v // tile, u // tile]), 0.0) + 1e-6
         sums[k] += w
         su[k] += w * u
@@ -358,6 +359,55 @@ def ring_test(img: NDArray[np.uint8], us: NDArray[np.int64], vs: NDArray[np.int6
 _WARM = False
 
 
+@njit(cache=True)
+def grid_from_blocks(out: NDArray[np.uint8], v0: int, u0: int, step: int, rows: NDArray[np.int64],
+                     cols: NDArray[np.int64], pixels: NDArray[np.uint8], h: int, w: int) -> None:
+    """Write into ``out`` ``(m0, m1)`` (the grid of rows ``v0 + step i``, columns ``u0 + step j``)
+    the pixels of a sparse frame's blocks (``pixels`` ``(k, b, b)`` at block rows and columns
+    ``rows``, ``cols``) that lie on it, inside the ``h`` x ``w`` frame."""
+    m0, m1 = out.shape
+    b = pixels.shape[1]
+    for k in range(len(rows)):
+        rb, cb = rows[k] * b, cols[k] * b
+        r_end, c_end = min(rb + b, h), min(cb + b, w)
+        i = 0 if rb <= v0 else (rb - v0 + step - 1) // step
+        while i < m0 and v0 + step * i < r_end:
+            j = 0 if cb <= u0 else (cb - u0 + step - 1) // step
+            while j < m1 and u0 + step * j < c_end:
+                out[i, j] = pixels[k, v0 + step * i - rb, u0 + step * j - cb]
+                j += 1
+            i += 1
+
+
+@njit(cache=True)
+def bright_in_blocks(rows: NDArray[np.int64], cols: NDArray[np.int64], pixels: NDArray[np.uint8], h: int,
+                     w: int, level: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.uint8]]:
+    """The pixels of a sparse frame's blocks above ``level`` (DN), inside the ``h`` x ``w`` frame:
+    rows, columns and values, in raster order of the frame."""
+    b = pixels.shape[1]
+    n = 0
+    for k in range(len(rows)):
+        for r in range(b):
+            for c in range(b):
+                if pixels[k, r, c] > level:
+                    n += 1
+    flat = np.empty(n, np.int64)
+    vals = np.empty(n, np.uint8)
+    n = 0
+    for k in range(len(rows)):
+        for r in range(b):
+            v = rows[k] * b + r
+            for c in range(b):
+                u = cols[k] * b + c
+                if pixels[k, r, c] > level and v < h and u < w:
+                    flat[n] = v * w + u
+                    vals[n] = pixels[k, r, c]
+                    n += 1
+    order = np.argsort(flat[:n], kind="mergesort")
+    flat, vals = flat[:n][order], vals[:n][order]
+    return flat // w, flat % w, vals
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel once, on tiny inputs of the decoder's
     dtypes, so that no frame of a decode waits for it (once per process)."""
@@ -368,7 +418,7 @@ def warm_up() -> None:
     img = np.zeros((8, 8), np.uint8)
     uv = np.zeros((2, 2))
     count, labels = components(i1, i1)
-    measure(img, img, 4, i1, i1, labels, count)
+    measure(img[0, :2].copy(), img, 4, i1, i1, labels, count)
     glare(uv, np.ones(2), i1 + 20, 16, 2.0, 0.15)
     noise_sigma(img, 1, 2)
     positions(np.eye(3)[:2].copy(), i1 * 2, np.ones(4), np.ones(4), 3, 8.0, 6.0, 0.003, 0.004)
@@ -379,6 +429,9 @@ def warm_up() -> None:
                   np.zeros((2, 4), np.int8), i1, i1, uv, np.ones(2), 2, 1, 0.6, 0.3, 0.3)
     group_starts(i1)
     group_mode(i1, i1 * 2)
+    blocks = np.zeros((1, 4, 4), np.uint8)
+    grid_from_blocks(np.zeros((2, 2), np.uint8), 1, 1, 2, i1[:1], i1[:1], blocks, 8, 8)
+    bright_in_blocks(i1[:1], i1[:1], blocks, 8, 8, 50)
     ring_test(np.zeros((9, 9), np.uint8), i1 + 4, i1 + 4, np.array([[1, 0], [0, 1]], dtype=np.int64),
               np.zeros((3, 3), np.int16), np.zeros((3, 3), np.uint8), 4, 50)
     _WARM = True

@@ -164,3 +164,40 @@ def test_sun_is_a_large_saturated_disc():
 def test_bad_sensor_values():
     with pytest.raises(ValueError, match="exposure"):
         SensorParams(exposure=-1e-3)
+
+
+def _bright_background(renderer):
+    """A sky gradient from 0 to 400 DN (its fixed-point noise wraps in int16 at the top)."""
+    h, w = renderer.height, renderer.width
+    renderer.set_background(np.repeat(np.linspace(0.0, 400.0, h, dtype=np.float32)[:, None], w, axis=1))
+    renderer._background = lambda up: None  # keep it for every pose
+
+
+@pytest.mark.parametrize("case", ["leds", "glints", "bright-background", "sun"])
+def test_sparse_frames_hold_the_pixels_of_the_dense_render(hover3, case):
+    scene = hover3.scene
+    if case == "glints":
+        glints = np.array([[3.0, 2.0, 1.5, 4e3], [-2.0, 5.0, 2.0, 2e4]])
+        scene = dataclasses.replace(scene, distractors=sc.Distractors(glints=glints))
+    if case == "sun":
+        sun = sc.Distractors(sun_direction=np.array([0.0, 0.9, 0.43]))
+        scene = dataclasses.replace(scene, distractors=sun)
+    times = np.arange(8) / 60.0 + 0.5
+    for cam in scene.rig.cameras:
+        dense, sparse = (AnalyticRenderer(scene, cam, hover3.sensor, seed=11) for _ in range(2))
+        if case == "bright-background":
+            _bright_background(dense)
+            _bright_background(sparse)
+        blocks = []
+        for d, s in zip(dense.render_batch(times), sparse.render_batch(times, sparse=True)):
+            np.testing.assert_array_equal(s.image.dense(), d.image)
+            assert s.t == d.t and np.array_equal(s.truth.uv, d.truth.uv, equal_nan=True)
+            vs, us, inside = s.image.block_pixels()
+            np.testing.assert_array_equal(s.image.pixels[inside], d.image[vs[inside], us[inside]])
+            blocks.append(len(s.image.rows) / (s.image.grid[0] * s.image.grid[1]))
+            if case == "bright-background":
+                assert s.image.base_peak == 255  # the wrapping sum bounds nothing
+        if case == "sun":
+            assert min(blocks) == 1.0  # drawn dense, handed over whole
+        else:
+            assert 0 < max(blocks) < 0.05  # only where light was drawn

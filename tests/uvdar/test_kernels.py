@@ -32,7 +32,7 @@ def test_measure_is_the_weighted_bincount():
     vs, us = np.nonzero(img > 200)
     us, vs = us.astype(np.int64), vs.astype(np.int64)
     n, lab = kernels.components(us, vs)
-    cent, sums, area, peak = kernels.measure(img, level, 8, us, vs, lab, n)
+    cent, sums, area, peak = kernels.measure(img[vs, us], level, 8, us, vs, lab, n)
     w = np.maximum(img[vs, us].astype(float) - level[vs // 8, us // 8], 0.0) + 1e-6
     ref_sums = np.bincount(lab, weights=w, minlength=n)
     np.testing.assert_allclose(sums, ref_sums)

@@ -123,9 +123,14 @@ class PinholeCamera(CameraModel):
         xd = (pixels[:, 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
         target = np.column_stack([xd, yd])
         xy = target.copy()
+        if not self.D.any():  # no distortion: the normalised coordinates are the ray's
+            rays = np.column_stack([xy, np.ones(len(xy))])
+            return rays / np.linalg.norm(rays, axis=1, keepdims=True), np.isfinite(xy).all(axis=1)
         h = 1e-7
         for _ in range(20):  # Newton on the distortion, 2x2 Jacobian per point
             f = _brown_conrady(xy, self.D) - target
+            if not (np.abs(f) >= 1e-14).any():  # converged (quadratically) everywhere (NaN: never)
+                break
             jx = (_brown_conrady(xy + [h, 0.0], self.D) - _brown_conrady(xy - [h, 0.0], self.D)) / (2 * h)
             jy = (_brown_conrady(xy + [0.0, h], self.D) - _brown_conrady(xy - [0.0, h], self.D)) / (2 * h)
             det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
