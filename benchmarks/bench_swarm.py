@@ -4,7 +4,8 @@ Closed-loop runs on a local Dask cluster (``sim.sweep``) of ``matlab-50`` (the t
 Table B.1 and metric neighbourhood) beside ``matlab-50-tuned``, and of ``swarm-100-states``,
 ``swarm-100-uvdar`` (the UVDAR sensor model) and ``swarm-1000-states`` (the tuned presets
 ``swarm-states`` and ``swarm-uvdar``: the topological neighbourhood, the braking term and the
-lateral escape, found by ``sim tune``): contacts (MAV-MAV pairs, MAVs caught), the escape
+lateral escape, found by ``sim tune``; ``swarm-100-uvdar`` flies ``swarm-uvdar-level``, which
+adds level flight): contacts (MAV-MAV pairs, MAVs caught), the escape
 rate, the closest pair and the closest approach to the predator, the order parameter and
 group splits, t_r. Then the swarm-size grid of the study (``four-uvdar-all-nocomm`` with
 3-100 MAVs on the UVDAR sensor model) flown with ``swarm-uvdar``; the study's own rows are the
@@ -32,7 +33,7 @@ SCENARIOS = ["matlab-50", "matlab-50-tuned", "swarm-100-states", "swarm-100-uvda
 SIZES = [3, 6, 12, 25, 50, 100]
 SIZE_OVERRIDES = (("params", "swarm-uvdar"), ("sensing", "model"))
 TUNES = {"matlab-50-tuned": "tune-matlab-50.csv", "swarm-states": "tune-swarm-states.csv",
-         "swarm-uvdar": "tune-swarm-uvdar.csv"}
+         "swarm-uvdar": "tune-swarm-uvdar.csv", "swarm-uvdar-level": "tune-swarm-uvdar-level.csv"}
 
 
 def _contacts(g: pd.DataFrame) -> pd.Series:

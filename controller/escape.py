@@ -124,6 +124,7 @@ class EscapeMemory:
     change: dict[int, ChangeState] = field(default_factory=dict)  # the change test, per neighbour
     t_previous: float | None = None  # s, the last step's time
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
+    z_ref: float | None = None  # m, the altitude level flight holds (LevelParams)
 
 
 @dataclass(frozen=True)
@@ -150,12 +151,13 @@ class ForceBreakdown:
     escape: Vec
     following: Vec
     braking: Vec = field(default_factory=lambda: np.zeros(3))  # beyond the thesis (BrakingParams)
+    level: Vec = field(default_factory=lambda: np.zeros(3))  # beyond the thesis (LevelParams)
 
     @property
     def total(self) -> Vec:
         """F_T: the sum of the terms."""
         return (self.cohesion + self.separation + self.alignment + self.obstacle
-                + self.escape + self.following + self.braking)
+                + self.escape + self.following + self.braking + self.level)
 
 
 @dataclass(frozen=True)
@@ -409,6 +411,12 @@ class EscapeController:
             predators_world = np.zeros((0, 3))
         breakdown = total_force(self.memory.mode, obs, predators_world, self.params, self.clustering,
                                 self.memory.predator_track)
+        if self.params.level is not None:  # beyond the thesis (params.LevelParams)
+            if self.memory.z_ref is None:
+                self.memory = replace(self.memory, z_ref=float(own.position[2]))
+            level = forces.level(breakdown.total, breakdown.obstacle, own.position[2], self.memory.z_ref,
+                                 own.velocity[2], self.params.level)
+            breakdown = replace(breakdown, level=level)
         dt = 0.0 if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         p_new, v_new = desired_position(own, breakdown.total, dt)

@@ -18,6 +18,7 @@ from controller.params import (
     CohesionParams,
     EscapeForceParams,
     FollowingParams,
+    LevelParams,
     ObstacleParams,
     SeparationParams,
 )
@@ -229,6 +230,18 @@ def braking(rel_pos: ArrayLike, rel_vel: ArrayLike, p: BrakingParams) -> Vec:
     dist, units = unit_vectors(pts)
     closing = -np.einsum("ki,ki->k", vel, units)
     return -p.gain * (braking_excess(dist, closing, p)[:, None] * units).sum(axis=0)
+
+
+def level(total: ArrayLike, obstacle: ArrayLike, z: ArrayLike, z_ref: ArrayLike, v_z: ArrayLike,
+          p: LevelParams) -> Vec:
+    """The level-flight term ``(..., 3)`` (``LevelParams``): it cancels the vertical part of the
+    other terms' sum ``total`` but the ``obstacle`` force's, and adds the altitude hold
+    ``k_z (z_ref - z) - c_z v_z`` (m, m/s)."""
+    total = np.asarray(total, dtype=np.float64)
+    out = np.zeros_like(total)
+    out[..., 2] = (np.asarray(obstacle, dtype=np.float64)[..., 2] - total[..., 2]
+                   + p.k_z * (np.asarray(z_ref) - np.asarray(z)) - p.c_z * np.asarray(v_z))
+    return out
 
 
 def following(velocities: ArrayLike, p: FollowingParams) -> Vec:

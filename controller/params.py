@@ -276,6 +276,22 @@ class NeighbourhoodParams:
 
 
 @dataclass(frozen=True)
+class LevelParams:
+    """Beyond the thesis: level flight. Every term but the obstacle force acts in the
+    horizontal plane, and each MAV holds the altitude it flew at on its first control step
+    with a spring and a damper, ``a_z = k_z (z_0 - z) - c_z v_z`` (plus the obstacle force's
+    vertical part). The UV fisheyes image nothing more than ~50 deg above or below the horizon:
+    a swarm that drifts in altitude in 3D Boids hides its MAVs from each other; the thesis'
+    UVDAR swarms flew level too."""
+
+    k_z: float = 1.0  # 1/s^2, altitude error to vertical acceleration
+    c_z: float = 2.0  # 1/s, vertical speed to vertical deceleration
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "k_z", "c_z")
+
+
+@dataclass(frozen=True)
 class ModeParams:
     """Cohesion and Separation parameters of one escape mode (Tables 4.1, 4.2)."""
 
@@ -297,6 +313,7 @@ class SwarmParams:
     braking: BrakingParams | None = None  # beyond the thesis; None: the thesis' forces only
     # beyond the thesis; None: every neighbour within r_B, Separation summed (section 2.1, (2.10))
     neighbourhood: NeighbourhoodParams | None = None
+    level: LevelParams | None = None  # beyond the thesis; None: Boids in 3D (section 2)
     name: str = ""
     notes: tuple[str, ...] = field(default=())
 
@@ -354,6 +371,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "following"): FollowingParams,
     (SwarmParams, "braking"): BrakingParams,
     (SwarmParams, "neighbourhood"): NeighbourhoodParams,
+    (SwarmParams, "level"): LevelParams,
     (EscapeParams, "change"): ChangeParams,
     (EscapeParams, "lateral"): LateralParams,
     (ModeParams, "cohesion"): CohesionParams,
@@ -479,9 +497,10 @@ _PRESETS: dict[str, SwarmParams] = {
                    "k_2S (both modes) and the braking curve tuned by CMA-ES (sim tune)"),
         ),
         SwarmParams(
-            # sim tune examples/tune-swarm-uvdar.yaml: 8 generations of 8 candidates, two seeds
-            # each; of its candidates without contact the one that also had none on the
-            # validation seeds 3000-3003 (the cost's best met the predator there)
+            # sim tune examples/tune-swarm-uvdar.yaml (examples/swarm-100-uvdar-3d.yaml: Boids in
+            # 3D, three fisheyes): 8 generations of 8 candidates, two seeds each; of its
+            # candidates without contact the one that also had none on the validation seeds
+            # 3000-3003 (the cost's best met the predator there)
             name="swarm-uvdar", r_b=10.0,
             normal=ModeParams(_NORMAL.cohesion, replace(_NORMAL.separation, k_2s=4.9167)),
             passive=ModeParams(replace(_PASSIVE_UVDAR.cohesion, k_1c=0.1584),
@@ -494,6 +513,26 @@ _PRESETS: dict[str, SwarmParams] = {
             notes=("Beyond the thesis, for swarms of 100 MAVs on UVDAR: Table B.3 (gazebo-4-uvdar)",
                    "with the topological neighbourhood, the braking term and the lateral escape; k,",
                    "k_2S (both modes), k_1C^P, k_F and the braking curve tuned by CMA-ES (sim tune)"),
+        ),
+        SwarmParams(
+            # sim tune examples/tune-swarm-uvdar-level.yaml (flown with three fisheyes): 10
+            # generations of 10 candidates, four seeds each; of its four best candidates without
+            # contact, the one that also had none on the 30 validation seeds 3000-3029 (the
+            # cost's best met the predator there twice)
+            name="swarm-uvdar-level", r_b=10.0,
+            normal=ModeParams(_NORMAL.cohesion, replace(_NORMAL.separation, k_2s=5.1214)),
+            passive=ModeParams(replace(_PASSIVE_UVDAR.cohesion, k_1c=0.1033),
+                               replace(_PASSIVE_UVDAR.separation, k_2s=4.9728)),
+            escape=replace(_led_escape(k_e=5.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
+                           lateral=LateralParams()),
+            following=FollowingParams(k_f=0.3241, d_f=1.0),
+            braking=BrakingParams(r_0=1.0248, a=2.4083, p=2.0, gain=0.6564),
+            neighbourhood=NeighbourhoodParams(k=4),
+            level=LevelParams(k_z=0.93, c_z=1.8469),
+            notes=("Beyond the thesis, for swarms of 100 MAVs on UVDAR: Table B.3 (gazebo-4-uvdar)",
+                   "with the topological neighbourhood, the braking term, the lateral escape and",
+                   "level flight; k, k_2S (both modes), k_1C^P, k_F, the braking curve and the",
+                   "altitude hold tuned by CMA-ES (sim tune)"),
         ),
         SwarmParams(
             name="gazebo-6-states", r_b=8.0, normal=_NORMAL, passive=_PASSIVE_STATES,

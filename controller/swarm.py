@@ -109,6 +109,7 @@ class SwarmMemory:
     t_prev: float | None = None
     change: ChangeState | None = None  # the change test's state (ChangeParams), aligned with prev_ids
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
+    z_ref: Vec | None = None  # (N,) m, the altitudes level flight holds (LevelParams)
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -327,7 +328,8 @@ class SwarmController:
         self.memory = SwarmMemory(mode=mode, t_passive_start=start, t_last_detection=t_last,
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
-                                  t_prev=mem.t_prev, change=change, predator_track=mem.predator_track)
+                                  t_prev=mem.t_prev, change=change, predator_track=mem.predator_track,
+                                  z_ref=mem.z_ref)
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
     def near(self, obs: SwarmObservation) -> Mask:
@@ -444,6 +446,11 @@ class SwarmController:
             self.memory.prev_vel = obs.nbr_vel.copy()
         mode = self.memory.mode
         terms = self.forces(obs, mode, predators)
+        if self.params.level is not None:  # beyond the thesis (params.LevelParams)
+            if self.memory.z_ref is None:
+                self.memory.z_ref = obs.position[:, 2].copy()
+            terms["level"] = forces.level(sum(terms.values()), terms["obstacle"], obs.position[:, 2],
+                                          self.memory.z_ref, obs.velocity[:, 2], self.params.level)
         total = sum(terms.values())
         dt = 0.0 if t_prev is None else t - t_prev
         self.memory.t_prev = t

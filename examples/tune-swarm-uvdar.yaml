@@ -1,6 +1,6 @@
-# CMA-ES over the swarm controller on 100 MAVs with the UVDAR sensor model, two seeds per
-# candidate: `uvdar-escape sim tune examples/tune-swarm-uvdar.yaml --out tune-uvdar`
-scenarios: [swarm-100-uvdar]
+# CMA-ES over the swarm controller on 100 MAVs with the UVDAR sensor model (Boids in 3D, three
+# fisheyes), two seeds per candidate: `uvdar-escape sim tune examples/tune-swarm-uvdar.yaml --out tune-uvdar`
+scenarios: [swarm-100-uvdar-3d.yaml]
 seeds: {start: 1000, count: 2}
 parameters:                       # [low, high, start]
   params_override.neighbourhood.k: [4, 12, 7]

@@ -181,8 +181,9 @@ class SimScenarioSpec(Strict):
     # on the analytic renderer), which places MAVs seen as one spot; false: no bound (thesis).
     uvdar_photometry: bool = True
     # --sensing render and model: the UV camera rig (uvdar.camera.named_rig); "left-right" is
-    # the thesis' two fisheyes, "left-right-back" adds a back camera (beyond the thesis)
-    uvdar_rig: Literal["left-right", "left-right-back"] = "left-right"
+    # the thesis' two fisheyes, "left-right-back" adds a back camera, "left-right-back-front" a
+    # front one too (both beyond the thesis)
+    uvdar_rig: Literal["left-right", "left-right-back", "left-right-back-front"] = "left-right"
     max_neighbours: int = Field(128, ge=1)
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5

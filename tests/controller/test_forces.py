@@ -260,3 +260,18 @@ def test_braking_curve_branches():
     r = np.linspace(0.0, 10.0, 1001)
     assert np.all(np.diff(braking_curve(r, a, p)) >= 0)  # monotone and continuous at a/p^2
     assert abs(braking_curve(0.25 + 1e-9, a, p) - 0.5) < 1e-6
+
+
+def test_level_flight_cancels_the_vertical_terms_but_the_obstacles():
+    from controller.params import LevelParams
+
+    p = LevelParams(k_z=1.5, c_z=2.0)
+    total = np.array([[1.0, -2.0, 3.0], [0.5, 0.0, -4.0]])
+    obstacle = np.array([[0.0, 0.0, 1.0], [0.2, 0.0, 0.0]])  # part of total: the ground pushes up
+    z, z_ref, v_z = np.array([9.0, 10.0]), np.array([10.0, 10.0]), np.array([0.5, -1.0])
+    term = forces.level(total, obstacle, z, z_ref, v_z, p)
+    np.testing.assert_allclose(term[:, :2], 0.0)  # the horizontal plane keeps its forces
+    vertical = (total + term)[:, 2]
+    np.testing.assert_allclose(vertical, obstacle[:, 2] + 1.5 * (z_ref - z) - 2.0 * v_z)  # hold + obstacle
+    with pytest.raises(ValueError, match="k_z"):
+        LevelParams(k_z=0.0)

@@ -104,11 +104,11 @@ def test_thesis_presets_keep_the_thesis_neighbourhood(name):
     """Every neighbour within r_B, Separation summed (section 2.1, (2.10)): beyond-the-thesis
     terms are in the tuned presets only."""
     p = SwarmParams.preset(name)
-    assert p.neighbourhood is None and p.braking is None
+    assert p.neighbourhood is None and p.braking is None and p.level is None
 
 
 def test_tuned_presets_add_what_large_swarms_need():
-    for name in ("matlab-50-tuned", "swarm-states", "swarm-uvdar"):
+    for name in ("matlab-50-tuned", "swarm-states", "swarm-uvdar", "swarm-uvdar-level"):
         p = SwarmParams.preset(name)
         assert p.neighbourhood is not None and p.neighbourhood.k >= 4 and p.braking is not None
     assert SwarmParams.from_dict({"neighbourhood": {"k": 5}}, base=SwarmParams.preset("matlab-50")) \

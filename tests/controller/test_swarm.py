@@ -37,7 +37,8 @@ def random_inputs(rng, k, pos, vel):
                                     "obstacles-4-uvdar+slide", "gazebo-6-states+change",
                                     "gazebo-4-uvdar+change", "gazebo-6-states+lateral",
                                     "obstacles-4-uvdar+lateral", "gazebo-6-states+topological",
-                                    "gazebo-4-uvdar+topological", "swarm-states"])
+                                    "gazebo-4-uvdar+topological", "swarm-states", "swarm-uvdar-level+level",
+                                    "obstacles-4-uvdar+level"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -53,6 +54,8 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
     if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged
         params = SwarmParams.from_dict({"neighbourhood": {"k": 3, "mean_separation": seed % 3 > 0}},
                                        base=params)
+    if slide == "level":  # beyond the thesis: level flight (the obstacle force keeps its vertical part)
+        params = SwarmParams.from_dict({"level": {"k_z": 1.5, "c_z": 2.5}}, base=params)
     if seed % 2:  # the hover gate of (4.8) as the built-in states-sharing scenarios use it
         params = SwarmParams.from_dict({"escape": {"delta_min_speed": 0.2}}, base=params) \
             if params.has_escape else params
@@ -88,9 +91,15 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
                            pred[i], obst[i], messages, t)
             assert MODES[batch.mode[i]] is d.mode, (k, i)
             np.testing.assert_allclose(batch.desired_position[i], d.desired_position, atol=1e-9)
-            for term in ("cohesion", "separation", "alignment", "obstacle", "escape", "following"):
-                np.testing.assert_allclose(batch.force[term][i], getattr(d.forces, term), atol=1e-9,
-                                           err_msg=f"{term} step {k} agent {i}")
+            for term in ("cohesion", "separation", "alignment", "obstacle", "escape", "following", "braking",
+                         "level"):
+                if term in batch.force:
+                    np.testing.assert_allclose(batch.force[term][i], getattr(d.forces, term), atol=1e-9,
+                                               err_msg=f"{term} step {k} agent {i}")
+            if params.level is not None:  # level: the vertical force is the hold plus the obstacles'
+                z_force = sum(batch.force.values())[i, 2]
+                hold = 1.5 * (swarm.memory.z_ref[i] - pos[i, 2]) - 2.5 * vel[i, 2]
+                np.testing.assert_allclose(z_force, hold + batch.force["obstacle"][i, 2], atol=1e-9)
             seen_modes.add(d.mode)
         pos = batch.desired_position
         vel = np.clip(batch.desired_velocity, -3, 3)

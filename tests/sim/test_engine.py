@@ -299,3 +299,20 @@ def test_the_thesis_neighbourhood_collapses_a_hundred_mavs():
     thesis_pair = compute(Simulation(parse(data), seed=1).run())["min_dist_agents"]
     topo_pair = compute(Simulation(parse(topo), seed=1).run())["min_dist_agents"]
     assert thesis_pair < 1.5 < topo_pair
+
+
+@pytest.mark.slow
+def test_a_hundred_mavs_on_uvdar_fly_level_and_escape_without_contact():
+    """swarm-100-uvdar (the UVDAR sensor model, level flight): on an unseen seed no contact, the
+    closest pair beyond 1 m, and every MAV within half a metre of its starting altitude, where
+    3D Boids (level flight off) spread half the swarm over more than a metre of altitude."""
+    result = Simulation(load_sim_scenario("swarm-100-uvdar"), seed=4243).run()
+    m = compute(result)
+    assert m["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    assert m["escaped"] and m["min_dist_agents"] >= 1.0
+    z = result.log.position[..., 2]
+    data = yaml.safe_load((BUILTIN_DIR / "swarm-100-uvdar.yaml").read_text())
+    data["params_override"] = {"level": None}
+    z3d = Simulation(parse(data), seed=4243).run().log.position[..., 2]
+    assert np.abs(z - z[0]).max() < 0.5
+    assert np.median(np.abs(z3d - z3d[0]).max(axis=0)) > 1.0

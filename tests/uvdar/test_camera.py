@@ -185,5 +185,7 @@ def test_the_two_fisheye_rig_is_blind_ahead_and_behind_and_a_back_camera_closes_
     three = _blind_azimuths(named_rig("left-right-back"))
     assert len(three) and np.all(np.abs(three) < 7.0)
     assert [c.name for c in named_rig("left-right-back")] == ["left", "right", "back"]
+    four = named_rig("left-right-back-front")  # a fourth facing forwards closes the wedge ahead
+    assert len(_blind_azimuths(four)) == 0 and four["front"].t_body_cam[0] > 0
     with pytest.raises(ValueError, match="unknown rig"):
         named_rig("left-back")

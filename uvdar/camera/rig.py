@@ -23,7 +23,8 @@ R_LEFT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 R_RIGHT = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
 # Camera facing body -x (back): optical axis -x, image right = body left (+y), image down = -z.
 R_BACK = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-RIGS = ("left-right", "left-right-back")
+R_FRONT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+RIGS = ("left-right", "left-right-back", "left-right-back-front")
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,11 +92,17 @@ def named_rig(name: str, model: CameraModel | None = None, offset: float = 0.1) 
     third fisheye facing backwards, ``offset`` m behind the centre, as on the real UVDAR's
     three-camera MAVs. With the real calibration each fisheye sees 173.3 deg across (its
     principal point lies off the image centre), so two leave 13.4 deg blind ahead and behind;
-    the back camera closes the wedge behind."""
+    the back camera closes the wedge behind. ``left-right-back-front`` adds a fourth facing
+    forwards, ``offset`` m ahead (beyond the real system's rigs): the simulated MAVs do not yaw
+    towards their motion, so a MAV fleeing backwards keeps its forward wedge towards a predator
+    chasing it."""
     if name not in RIGS:
         raise ValueError(f"unknown rig '{name}': expected one of {', '.join(RIGS)}")
     rig = default_rig(model, offset)
     if name == "left-right":
         return rig
     back = MountedCamera("back", rig.cameras[0].model, R_BACK, [-offset, 0.0, 0.0])  # the sides' model
-    return CameraRig(rig.cameras + (back,))
+    if name == "left-right-back":
+        return CameraRig(rig.cameras + (back,))
+    front = MountedCamera("front", rig.cameras[0].model, R_FRONT, [offset, 0.0, 0.0])
+    return CameraRig(rig.cameras + (back, front))
