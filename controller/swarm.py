@@ -446,12 +446,13 @@ class SwarmController:
             self.memory.prev_vel = obs.nbr_vel.copy()
         mode = self.memory.mode
         terms = self.forces(obs, mode, predators)
+        total = sum(terms.values())
         if self.params.level is not None:  # beyond the thesis (params.LevelParams)
             if self.memory.z_ref is None:
                 self.memory.z_ref = obs.position[:, 2].copy()
-            terms["level"] = forces.level(sum(terms.values()), terms["obstacle"], obs.position[:, 2],
-                                          self.memory.z_ref, obs.velocity[:, 2], self.params.level)
-        total = sum(terms.values())
+            terms["level"] = forces.level(total, terms["obstacle"], obs.position[:, 2], self.memory.z_ref,
+                                          obs.velocity[:, 2], self.params.level)
+            total = total + terms["level"]
         dt = 0.0 if t_prev is None else t - t_prev
         self.memory.t_prev = t
         v_new = obs.velocity + total * dt  # (2.29)

@@ -100,16 +100,21 @@ def _wrap16(x: int) -> int:
 
 
 @njit(cache=True)
+def _noisy_pixel(noise: int, sigma4: int, bg64: int) -> int:
+    """One pixel of ``_noisy_background``: (16 N)(4 sigma) + 64 bg + 32 in int16 (wrapping as
+    numpy's int16 does), >> 6, clipped to 0-255."""
+    x = _wrap16(_wrap16(np.int64(noise) * np.int64(sigma4)) + np.int64(bg64)) >> 6
+    return min(max(x, 0), 255)
+
+
+@njit(cache=True)
 def _noisy_values(noise: NDArray[np.int16], offset: int, vs: NDArray[np.int64], us: NDArray[np.int64],
                   sigma4: NDArray[np.int16], bg64: NDArray[np.int16], out: NDArray[np.uint8]) -> None:
-    """``out[i]`` = ``_noisy_background``'s pixel at row ``vs[i]``, column ``us[i]``:
-    (16 N)(4 sigma) + 64 bg + 32 in int16 (wrapping as numpy's int16 does), >> 6, clipped to 0-255."""
+    """``out[i]`` = ``_noisy_background``'s pixel at row ``vs[i]``, column ``us[i]``."""
     w = sigma4.shape[1]
     for i in range(len(vs)):
         v, u = vs[i], us[i]
-        x = _wrap16(np.int64(noise[offset + v * w + u]) * np.int64(sigma4[v, u]))
-        x = _wrap16(x + np.int64(bg64[v, u])) >> 6
-        out[i] = min(max(x, 0), 255)
+        out[i] = _noisy_pixel(noise[offset + v * w + u], sigma4[v, u], bg64[v, u])
 
 
 @njit(cache=True)
@@ -124,11 +129,7 @@ def _noisy_grid(noise: NDArray[np.int16], offset: int, v0: int, u0: int, step: i
         row = offset + v * w
         for j in range(m1):
             u = u0 + step * j
-            x = np.int32(noise[row + u]) * np.int32(sigma4[v, u])
-            x = ((x + 32768) & 0xFFFF) - 32768
-            x = ((x + np.int32(bg64[v, u]) + 32768) & 0xFFFF) - 32768
-            x >>= 6
-            out[i, j] = min(max(x, 0), 255)
+            out[i, j] = _noisy_pixel(noise[row + u], sigma4[v, u], bg64[v, u])
 
 
 @dataclass(frozen=True, eq=False)
@@ -423,8 +424,9 @@ class AnalyticRenderer:
         n_f, n_t = times.shape
         R_wc, c_w = camera_pose(self.scene, self.camera, times.ravel())
         R_wc, c_w = R_wc.reshape(n_f, n_t, 3, 3), c_w.reshape(n_f, n_t, 3)
-        images = np.empty((0 if sparse else n_f, self.height, self.width), np.uint8)
-        work = np.empty((0, 0) if sparse else (self.height, self.width), np.int16)
+        if not sparse:
+            images = np.empty((n_f, self.height, self.width), np.uint8)
+            work = np.empty((self.height, self.width), np.int16)
         bases = []
         for k in range(n_f):
             self._background(R_wc[k, 0].T @ np.array([0.0, 0.0, 1.0]))

@@ -12,10 +12,11 @@ from numpy.typing import NDArray
 
 Vec = NDArray[np.float64]
 _EPS = 1e-9
+_END = 1.0 - 1e-6  # a hit counts strictly before the segment's end
 
 
 def _in_open_segment(s: Vec) -> NDArray[np.bool_]:
-    return (s > _EPS) & (s < 1.0 - 1e-6)
+    return (s > _EPS) & (s < _END)
 
 
 def blocked_by_spheres(origins: Vec, ends: Vec, centres: Vec, radius: float) -> NDArray[np.bool_]:
@@ -51,7 +52,7 @@ def _spheres(origins: Vec, ends: Vec, centres: Vec, radius: float) -> NDArray[np
                 continue
             root = np.sqrt(disc)
             s0, s1 = (-b - root) / (2 * a_safe), (-b + root) / (2 * a_safe)
-            if (s0 > _EPS and s0 < 1.0 - 1e-6) or (s1 > _EPS and s1 < 1.0 - 1e-6):
+            if (_EPS < s0 < _END) or (_EPS < s1 < _END):
                 out[i] = True
                 break
     return out
@@ -95,7 +96,7 @@ def blocked_by_boxes(origins: Vec, ends: Vec, boxes: Vec) -> NDArray[np.bool_]:
     t1 = (boxes[None, :, 3:] - origins[:, None, :]) / d_safe
     t_near = np.minimum(t0, t1).max(axis=2)
     t_far = np.maximum(t0, t1).min(axis=2)
-    hit = (t_near <= t_far) & (t_far > _EPS) & (t_near < 1.0 - 1e-6)
+    hit = (t_near <= t_far) & (t_far > _EPS) & (t_near < _END)
     return hit.any(axis=1)
 
 

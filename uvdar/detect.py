@@ -157,14 +157,14 @@ def _noise_sigma_sparse(frame: SparseFrame, start: int, step: int) -> float:
     return 1.4826 / np.sqrt(2.0) * float(np.partition(d, d.size // 2)[d.size // 2])
 
 
-def _bright_sparse(frame: SparseFrame, params: DetectParams, background: Background | None, label: bool
+def _bright_sparse(frame: SparseFrame, params: DetectParams, bg: Background, label: bool
                    ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background
                               ] | None:
-    """``_bright_pixels`` of a sparse frame from its blocks alone, or None where the dense frame
-    must be read (its base may rise above the threshold; more bright pixels than a sparse
-    labelling takes). Each branch mirrors the dense one, so pixels, labels and counts agree."""
+    """``_bright_pixels`` of a sparse frame with background ``bg`` from its blocks alone, or None
+    where the dense frame must be read (its base may rise above the threshold; more bright pixels
+    than a sparse labelling takes). Each branch mirrors the dense one, so pixels, labels and
+    counts agree."""
     none = np.zeros(0, np.int64)
-    bg = background if background is not None else estimate_background(frame, params)
     lowest = int(bg.threshold.min())
     if lowest >= 255:
         return none, none, 0, none, bg
@@ -212,6 +212,8 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
     with ``label`` False, 0 and no labels) and the frame's background. ``hint``: the lowest
     threshold of the frame before (a decoder's), where this frame's likely lies."""
     if isinstance(img, SparseFrame):
+        # The background is the dense frame's: a frame read densely after all keeps it.
+        background = background if background is not None else estimate_background(img, params)
         if mask is None:
             got = _bright_sparse(img, params, background, label)
             if got is not None:

@@ -50,7 +50,6 @@ class SparseFrame:
         if self.pixels.dtype != np.uint8:
             raise ValueError("SparseFrame.pixels must be uint8")
         object.__setattr__(self, "shape", (int(self.shape[0]), int(self.shape[1])))
-        object.__setattr__(self, "_slot", None)
 
     dtype = np.dtype(np.uint8)
     ndim = 2
@@ -68,7 +67,7 @@ class SparseFrame:
 
     def _slots(self) -> Index:
         """Per block of the grid (flattened): its index in ``pixels``, or -1 (computed once)."""
-        slot = self.__dict__["_slot"]
+        slot = self.__dict__.get("_slot")
         if slot is None:
             gr, gc = self.grid
             slot = np.full(gr * gc, -1, np.int64)
