@@ -12,6 +12,7 @@ r_B-connected MAVs; ``sim.metrics``). Seeds from 300 on: none of them is the stu
 bench_escape's (200 on) or the scenarios' default.
 
 Run: ``python benchmarks/bench_evasion.py [--quick] [--seeds 20] [--render [--render-seeds N]] [--out FILE]``
+(``--no-render`` keeps the render rows of an existing ``--out``: the runs that take most of its time.)
 """
 
 from __future__ import annotations
@@ -92,15 +93,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--render", action="store_true", help="also the four-MAV tables with render sensing")
     ap.add_argument("--render-seeds", type=int, default=None,
                     help="seeds of the render rows (default --seeds)")
+    ap.add_argument("--no-render", action="store_true",
+                    help="skip the render runs and keep the render rows of an existing --out")
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_evasion.json")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.render_seeds = 5, 1
+    kept: dict[tuple[str, str], dict] = {}
+    if args.no_render:
+        import json
+
+        old = json.loads(args.out.read_text())
+        kept = {(r["case"], r["variant"]): r for r in old["rows"] if r["sensing"] == "render"}
+        args.render, args.render_seeds = bool(kept), old["render_seeds"]
     start = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
         for label, scenario, sensing, speed in cases(args.render):
+            if (label, "(4.1)") in kept:
+                rows += [kept[(label, v)] for v in VARIANTS]
+                continue
             n = args.render_seeds if sensing == "render" and args.render_seeds else args.seeds
             for variant, lateral in VARIANTS.items():
                 jobs = [(scenario, lateral, sensing, speed, s) for s in range(SEEDS_FROM, SEEDS_FROM + n)]

@@ -102,11 +102,13 @@ def side_by_side(results: pd.DataFrame, tables: tuple[str, ...] | None = None) -
         row = {"table": table, "scenario": scenario, "runs": len(r)}
         for k, name in enumerate(THESIS_NAMES):
             mean, lo, hi, n = ci95(r[name])
+            defined = pd.to_numeric(r[name], errors="coerce").dropna()
             row[name] = {
                 "thesis": THESIS_RESULTS[table][k],
                 "mean": mean,
                 "ci95": [lo, hi],
                 "runs_defined": n,
+                "max": float(defined.max()) if len(defined) else None,
             }
         for name in ("min_dist_predator", "min_dist_agents"):
             mean, lo, hi, _ = ci95(r[name])

@@ -154,11 +154,12 @@ def headline(out: Path) -> list[str]:
         for table in ("5.2", "5.4"):
             r = ch5.get(table)
             if r:
-                t_r, defined = r["t_r"]["mean"], r["t_r"]["runs_defined"]
+                t_r, defined, worst = r["t_r"]["mean"], r["t_r"]["runs_defined"], r["t_r"].get("max")
                 rows.append(_row(f"t_r without communication, states sharing, Table {table}",
                                  "<= 0.5 s, every seed",
-                                 f"{_f(t_r)} s, defined in {defined} of {r['runs']} seeds",
-                                 t_r is not None and t_r <= 0.5 and defined == r["runs"], "bench_study"))
+                                 f"{_f(t_r)} s mean, {_f(worst)} s the slowest run, defined in {defined} of "
+                                 f"{r['runs']} seeds",
+                                 worst is not None and worst <= 0.5 and defined == r["runs"], "bench_study"))
         esc = [ch5[t] for t in ESCAPE_TABLES if t in ch5]
         contacts = sum(r["collisions"]["mav_predator"] for r in esc)
         pairs = sum(r["collisions"]["mav_mav"] for r in esc)

@@ -125,6 +125,7 @@ class EscapeMemory:
     t_previous: float | None = None  # s, the last step's time
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: float | None = None  # m, the altitude level flight holds (LevelParams)
+    alarm: evasion.Alarm | None = None  # where the agent read the escape, while Passive (AlarmParams)
 
 
 @dataclass(frozen=True)
@@ -204,8 +205,8 @@ def _k(params: SwarmParams) -> int | None:
 
 
 def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams,
-                      change: dict[int, ChangeState]) -> bool:
-    """Section 4.4.2: does a neighbour's behaviour reveal a predator?
+                      change: dict[int, ChangeState]) -> NDArray[np.bool_]:
+    """Section 4.4.2: the neighbours whose behaviour reveals a predator, ``(n,)``.
 
     The active-mode LED code counts from any MAV the agent sees; the velocity variance
     delta (4.8) is computed for the neighbours within r_B, and so is the change test
@@ -214,21 +215,23 @@ def _passive_evidence(memory: EscapeMemory, nb: Neighbours, params: SwarmParams,
     esc = params.escape
     assert esc is not None
     near = forces.neighbourhood(nb.rel_pos, params.r_b, _k(params))
-    if esc.change is not None and any(  # beyond the thesis: besides the trigger (ChangeParams)
-            near[i] and change[int(nid)].g > esc.change.threshold for i, nid in enumerate(nb.ids)):
-        return True
+    showing = np.zeros(len(nb), dtype=bool)
+    if esc.change is not None:  # beyond the thesis: besides the trigger (ChangeParams)
+        showing |= near & np.array([change[int(nid)].g > esc.change.threshold for nid in nb.ids], bool)
     if esc.passive_trigger is PassiveTrigger.LED_CODE:
-        return bool(np.any(nb.active_code))
+        return showing | nb.active_code
     if esc.passive_trigger is PassiveTrigger.CHANGE:
-        return False
-    known = [i for i, nid in enumerate(nb.ids) if near[i] and int(nid) in memory.previous_velocity]
-    if not known:
-        return False
-    prev = np.stack([memory.previous_velocity[int(nb.ids[i])] for i in known])
+        return showing
+    known = np.array([bool(near[i]) and int(nid) in memory.previous_velocity for i, nid in enumerate(nb.ids)],
+                     bool)
+    if not known.any():
+        return showing
+    prev = np.stack([memory.previous_velocity[int(nb.ids[i])] for i in np.flatnonzero(known)])
     now = nb.velocity[known]
     delta = velocity_variance(now, prev)
     moving = np.maximum(np.linalg.norm(now, axis=1), np.linalg.norm(prev, axis=1)) > esc.delta_min_speed
-    return bool(np.any((delta > esc.delta_th) & (moving | (esc.delta_min_speed == 0))))
+    showing[known] |= (delta > esc.delta_th) & (moving | (esc.delta_min_speed == 0))
+    return showing
 
 
 def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmParams,
@@ -251,7 +254,8 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     change = (_change_memory(memory, obs.neighbours, own_ref, t, esc.change)
               if esc.change is not None else {})
     base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
-                   active_by_message=False, last_predators=last_predators, change=change, t_previous=t)
+                   active_by_message=False, last_predators=last_predators, change=change, t_previous=t,
+                   alarm=None)
 
     # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode.
     if np.any(dist < esc.d_e1):
@@ -287,12 +291,19 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     # 4.4.3: Passive ends when the timer Tmr has run for t_esc.
     if memory.mode is EscapeMode.PASSIVE:
         if t - memory.t_passive_start < esc.t_esc:
-            return replace(base, mode=EscapeMode.PASSIVE), np.zeros((0, 3))
+            return replace(base, mode=EscapeMode.PASSIVE, alarm=memory.alarm), np.zeros((0, 3))
         return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
     # 4.4.2: a Normal agent (or one whose Active mode just ended) turns Passive on a
     # neighbour's velocity variance or active-mode LED code, and starts Tmr.
-    if _passive_evidence(memory, obs.neighbours, params, base.change):
-        return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t), np.zeros((0, 3))
+    showing = _passive_evidence(memory, obs.neighbours, params, base.change)
+    if showing.any():
+        alarm = None
+        if esc.alarm is not None:  # beyond the thesis (AlarmParams): with Tmr
+            nb = obs.neighbours
+            alarm = evasion.alarm_start(memory.alarm or evasion.Alarm.empty(1), own_pos[None],
+                                        nb.rel_pos[None], np.ones((1, len(nb)), bool), showing[None],
+                                        np.array([True]), t)
+        return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t, alarm=alarm), np.zeros((0, 3))
     return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
 
 
@@ -306,14 +317,17 @@ class ObstacleClustering:
 
 def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
                 params: SwarmParams, clustering: ObstacleClustering | None = None,
-                track: evasion.PredatorTrack | None = None) -> ForceBreakdown:
+                track: evasion.PredatorTrack | None = None,
+                inferred: tuple[Vec, Vec, NDArray[np.bool_]] | None = None) -> ForceBreakdown:
     """The Total force of a mode: (2.26) Normal, (4.4) Active, (4.7) Passive.
 
     Only neighbours within r_B count (section 2.1), with ``params.neighbourhood`` only the k
     nearest of them. With ``clustering`` the obstacle
     points are first reduced to the nearest point of each obstacle (beyond the thesis).
     With ``params.escape.lateral`` and the agent's predator ``track`` (one row) the Escape
-    force takes the direction of ``controller.evasion`` instead of (4.1)'s.
+    force takes the direction of ``controller.evasion`` instead of (4.1)'s. A Passive agent
+    with the predator it ``inferred`` (``evasion.Alarm.threat``, one row; AlarmParams) flees
+    from it with the Escape force.
     """
     nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b, _k(params))]
     zero = np.zeros(3)
@@ -331,14 +345,21 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
         if lateral is not None and track is not None:  # beyond the thesis: LateralParams' direction
             vel, ok = track.velocity(lateral)
             group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
-            away = evasion.escape_directions(rel[None], vel, ok, group, lateral)[0]
+            away = evasion.escape_directions(rel[None], vel, ok, group, lateral, track.side)[0]
         f_e = forces.escape(rel, params.escape.force, away)
+    if mode is EscapeMode.PASSIVE and inferred is not None:  # beyond the thesis (AlarmParams)
+        assert params.escape is not None
+        group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
+        f_e = evasion.alarm_escape(inferred, obs.own.position[None], group, params.escape)[0]
     f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
            if params.obstacle is not None else zero)
     f_f = zero
     if mode is EscapeMode.PASSIVE:
         assert params.following is not None
         f_f = forces.following(nb.velocity, params.following)
+        if inferred is not None and inferred[2][0]:  # AlarmParams.following
+            assert params.escape is not None and params.escape.alarm is not None
+            f_f = params.escape.alarm.following * f_f
     mean_separation = params.neighbourhood is not None and params.neighbourhood.mean_separation
     return ForceBreakdown(
         cohesion=forces.cohesion(nb.rel_pos, mode_params.cohesion),
@@ -409,8 +430,16 @@ class EscapeController:
                                                      self.communication)
         else:
             predators_world = np.zeros((0, 3))
+        alarm = self.memory.alarm
+        inferred = None
+        if alarm is not None and alarm.on.any():
+            inferred = alarm.threat(t, own.position[None], self.params.escape.alarm)
         breakdown = total_force(self.memory.mode, obs, predators_world, self.params, self.clustering,
-                                self.memory.predator_track)
+                                self.memory.predator_track, inferred)
+        if lateral is not None and lateral.commit_margin is not None:
+            self.memory = replace(self.memory, predator_track=evasion.commit(
+                self.memory.predator_track, breakdown.escape[None],
+                np.array([self.memory.mode is EscapeMode.ACTIVE]), lateral))
         if self.params.level is not None:  # beyond the thesis (params.LevelParams)
             if self.memory.z_ref is None:
                 self.memory = replace(self.memory, z_ref=float(own.position[2]))

@@ -1,25 +1,30 @@
-"""An escape direction that leaves the predator's path (beyond the thesis).
+"""Escapes beyond the thesis: leaving the predator's path, and fleeing a predator inferred.
 
-``controller.params.LateralParams`` states the rule and why. This module holds its two
-parts, vectorised over any batch of agents so that the single-agent ``EscapeController``
-and the swarm-wide ``SwarmController`` run the same arithmetic:
+``controller.params.LateralParams`` and ``AlarmParams`` state the rules and why. This
+module holds their parts, vectorised over any batch of agents so that the single-agent
+``EscapeController`` and the swarm-wide ``SwarmController`` run the same arithmetic:
 
 - ``PredatorTrack`` / ``track_step``: per agent, a constant-velocity Kalman filter of the
   predator's world position, fed with the nearest predator the agent sees (or, with
   communication, the nearest one reported to it), which gives the predator's velocity;
-- ``escape_directions``: the unit direction that replaces (4.1)'s ``-p/||p||``.
+- ``escape_directions``: the unit direction that replaces (4.1)'s ``-p/||p||``;
+- ``commit``: the side of the predator's line each Active agent has taken
+  (``LateralParams.commit_margin``);
+- ``Alarm``, ``alarm_start``, ``alarm_escape``: the predator a Passive agent infers from the
+  neighbours that showed it the escape, and its flight from it (``AlarmParams``).
 
 World-aligned frame, metres, seconds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from controller.params import LateralParams
+from controller import forces
+from controller.params import AlarmParams, EscapeParams, LateralParams
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -27,6 +32,7 @@ Mask = NDArray[np.bool_]
 # Candidate headings, from the predator's heading (0) round to the side away from its line (pi).
 _ANGLES = np.linspace(0.0, np.pi, 37)
 _TIE = 1e-3  # m per unit of alignment with (4.1): equal closest approaches keep (4.1)'s direction
+_FLAT = np.array([1.0, 1.0, 0.0])  # the horizontal plane, where the geometry is drawn
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,11 +45,12 @@ class PredatorTrack:
     t: Vec  # (N,) s, time of the state
     t_seen: Vec  # (N,) s, last measurement
     alive: Mask  # (N,)
+    side: Vec  # (N,3) horizontal unit vector, the side the agent has taken (zero: none; ``commit``)
 
     @staticmethod
     def empty(n: int) -> PredatorTrack:
         return PredatorTrack(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 2, 2)), np.zeros(n),
-                             np.full(n, -np.inf), np.zeros(n, dtype=bool))
+                             np.full(n, -np.inf), np.zeros(n, dtype=bool), np.zeros((n, 3)))
 
     def velocity(self, params: LateralParams) -> tuple[Vec, Mask]:
         """The predator's velocity ``(N,3)`` and where the estimate is good enough to use."""
@@ -79,7 +86,21 @@ def track_step(track: PredatorTrack, z: Vec, has: Mask, t: float, params: Latera
     P = np.stack([np.stack([n00, n01], -1), np.stack([n01, n11], -1)], -2)
     t_seen = np.where(has, t, track.t_seen)
     alive = (track.alive | has) & (t - t_seen <= params.hold)
-    return PredatorTrack(x, v, P, np.full(len(x), float(t)), t_seen, alive)
+    return PredatorTrack(x, v, P, np.full(len(x), float(t)), t_seen, alive,
+                         np.where(alive[:, None], track.side, 0.0))
+
+
+def commit(track: PredatorTrack, escape: Vec, active: Mask, params: LateralParams) -> PredatorTrack:
+    """The side of the predator's line each agent takes with its ``escape`` force ``(N,3)``:
+    the force's horizontal part across the predator's velocity where the lateral escape
+    steered it (a good estimate of a moving predator), the side taken before elsewhere;
+    none where the agent is not ``active``."""
+    vel, ok = track.velocity(params)
+    head, speed = _unit(vel * _FLAT)
+    across = escape * _FLAT - np.einsum("ni,ni->n", escape, head)[:, None] * head
+    side, size = _unit(across)
+    side = np.where((ok & (speed >= params.min_speed) & (size > 1e-9))[:, None], side, track.side)
+    return replace(track, side=np.where((active & track.alive)[:, None], side, 0.0))
 
 
 def observe(track: PredatorTrack | None, position: Vec, seen: Vec, seen_mask: Mask, reported: Vec,
@@ -109,7 +130,7 @@ def _unit(v: Vec) -> tuple[Vec, Vec]:
 
 
 def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
-                      params: LateralParams) -> Vec:
+                      params: LateralParams, committed: Vec | None = None) -> Vec:
     """Unit escape directions for predators at ``rel`` ``(N,Q,3)`` (predator minus agent).
 
     ``velocity`` ``(N,3)`` is each agent's estimate of the predator's velocity, ``valid``
@@ -118,10 +139,11 @@ def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
     geometry is that of the horizontal plane, the swarm's flight level: the vertical errors
     of a UVDAR estimate do not steer it, and the directions it gives are horizontal. Rows
     without a valid estimate, or with a predator slower than ``min_speed`` over the ground,
-    get (4.1)'s ``-rel/||rel||``.
+    get (4.1)'s ``-rel/||rel||``. ``committed`` ``(N,3)`` is the side each agent has taken
+    (``commit``; zero: none), kept with ``params.commit_margin``.
     """
     away, _ = _unit(-rel)  # (4.1)
-    flat = np.array([1.0, 1.0, 0.0])
+    flat = _FLAT
     q = -rel * flat  # the agent relative to the predator, horizontal
     vel = np.broadcast_to((velocity * flat)[:, None, :], rel.shape)
     head, speed = _unit(vel)
@@ -133,6 +155,13 @@ def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
     # On the line with a symmetric group: the left of the predator's heading, the same for all.
     left = np.cross(np.array([0.0, 0.0, 1.0]), head)
     side_u = np.where((side_n > 1e-3)[..., None], side_u, left)
+    if params.commit_margin is not None and committed is not None:
+        # The side taken, across the predator's present heading: kept unless the predator has
+        # turned by more than 60 degrees or the agent is beyond the margin on the other side.
+        taken = committed[:, None, :] - np.einsum("ni,nqi->nq", committed, head)[..., None] * head
+        taken_u, taken_n = _unit(taken)
+        keep = (taken_n > 0.5) & (np.einsum("nqi,nqi->nq", offset, taken_u) > -params.commit_margin)
+        side_u = np.where(keep[..., None], taken_u, side_u)
     cand = (np.cos(_ANGLES)[:, None, None, None] * head + np.sin(_ANGLES)[:, None, None, None] * side_u)
     away_flat, _ = _unit(q)
     cand = np.concatenate([cand, away_flat[None]], axis=0)  # (C,N,Q,3)
@@ -148,3 +177,64 @@ def escape_directions(rel: Vec, velocity: Vec, valid: Mask, group_offset: Vec,
     out = cand[best, n_idx, q_idx]
     use = (valid[:, None] & (speed >= params.min_speed))[..., None]
     return np.where(use, out, away)
+
+
+@dataclass(frozen=True, eq=False)
+class Alarm:
+    """Where each of a batch of ``N`` agents read an escape from its neighbours, and the
+    line of the predator it infers from it (``AlarmParams``)."""
+
+    base: Vec  # (N,3) m, world: the mean position of the neighbours that showed it, then
+    heading: Vec  # (N,3) horizontal unit vector: from there towards the agent's group
+    t: Vec  # (N,) s, when
+    on: Mask  # (N,)
+
+    @staticmethod
+    def empty(n: int) -> Alarm:
+        return Alarm(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n, dtype=bool))
+
+    def threat(self, t: float, position: Vec, params: AlarmParams) -> tuple[Vec, Vec, Mask]:
+        """The predator each agent at ``position`` ``(N,3)`` infers at ``t``: positions
+        ``(N,3)``, velocities ``(N,3)`` and where there is one ``(N,)``.
+
+        It is ``lead`` m before the base on its line at the alarm and flies the line at
+        ``speed``; it is never drawn before the base (a MAV beside the neighbours that showed
+        the escape flees from them), and once abeam of the agent it stays abeam: the real
+        predator, later, comes along the same line."""
+        along = np.einsum("ni,ni->n", (position - self.base) * _FLAT, self.heading)
+        run = np.minimum(params.speed * np.maximum(t - self.t, 0.0) - params.lead, along)
+        return self.base + np.maximum(run, 0.0)[:, None] * self.heading, params.speed * self.heading, self.on
+
+
+def alarm_start(alarm: Alarm, position: Vec, nbr_rel: Vec, seen: Mask, showing: Mask, start: Mask,
+                t: float) -> Alarm:
+    """Start the alarms of the agents ``start`` ``(N,)`` that read an escape now: ``showing``
+    ``(N,K)`` the neighbours (relative positions ``nbr_rel``) that showed it, ``seen`` all
+    those the agent sees. The base is the mean position of the showing neighbours; the
+    heading is from there to the centroid of the agent and the neighbours it sees, where a
+    predator hunting the group flies (an agent at that centroid: from there to itself)."""
+    w = showing.astype(np.float64)
+    base = position + np.einsum("nk,nki->ni", w, nbr_rel) / np.maximum(w.sum(axis=1), 1.0)[:, None]
+    g = seen.astype(np.float64)
+    centroid = position + np.einsum("nk,nki->ni", g, nbr_rel) / (g.sum(axis=1) + 1.0)[:, None]
+    head, size = _unit((centroid - base) * _FLAT)
+    own, _ = _unit((position - base) * _FLAT)
+    head = np.where((size > 1e-3)[:, None], head, own)
+    sel = start[:, None]
+    return Alarm(np.where(sel, base, alarm.base), np.where(sel, head, alarm.heading),
+                 np.where(start, t, alarm.t), alarm.on | start)
+
+
+def alarm_escape(threat: tuple[Vec, Vec, Mask], position: Vec, group_offset: Vec,
+                 params: EscapeParams) -> Vec:
+    """The Escape force (4.1)-(4.2) ``(N,3)`` from the inferred predators ``threat``
+    (``Alarm.threat``), in the lateral escape's direction where ``params.lateral`` is set
+    (``group_offset`` as in ``escape_directions``); zero where there is none."""
+    x, v, on = threat
+    rel = (x - position)[:, None, :]
+    d, u = forces.unit_vectors(rel)
+    away = -u  # (4.1)
+    if params.lateral is not None:
+        away = escape_directions(rel, v, on, group_offset, params.lateral)
+    f = (forces.escape_gain(d, params.force)[..., None] * away)[:, 0]  # (4.2)
+    return np.where(on[:, None], f, 0.0)

@@ -180,6 +180,14 @@ class LateralParams:
     group's centroid (own offset from the line and the mean offset of the neighbours within
     r_B, weighted alike), so that a MAV near the line joins its neighbours. The gain (4.2)
     is unchanged: only the direction of (4.1) turns.
+
+    With ``commit_margin`` an Active agent keeps the side it has taken for as long as it stays
+    Active, unless it finds itself more than ``commit_margin`` beyond the predator's line on
+    the other side (or the predator turns by more than 60 degrees). Without it the side is
+    chosen afresh at every step: near the line the neighbours' mean offset decides, and as
+    the k nearest neighbours change from step to step a MAV on the line can swing from one
+    side to the other and never leave it. Prey commit to a side as well: fish keep the turn
+    direction of their escape response once it starts (Domenici and Blake 1997).
     """
 
     prey_speed: float = 2.0  # m/s, the agent's escape speed U (the MPC tracker's v_max)
@@ -188,10 +196,42 @@ class LateralParams:
     accel_std: float = 1.0  # m/s^2, the filter's process noise (predator manoeuvres)
     velocity_std: float = 1.0  # m/s, the estimate is used once its std is below this
     hold: float = 3.0  # s, the track is dropped after this long without a position
+    commit_margin: float | None = None  # m; None: the side is chosen afresh at every step
 
     def __post_init__(self) -> None:
         _check_positive(self, "prey_speed", "min_speed", "position_std", "accel_std",
                         "velocity_std", "hold")
+        if self.commit_margin is not None and not self.commit_margin >= 0.0:
+            raise ValueError(f"commit_margin must be non-negative or None, got {self.commit_margin}")
+
+
+@dataclass(frozen=True)
+class AlarmParams:
+    """Beyond the thesis: a Passive agent flees from the predator it infers from the escape it
+    read (``controller.evasion.Alarm``).
+
+    Without communication a Passive agent knows neither where the predator is nor where it
+    flies, and the Following force (4.5) takes it along with the Active neighbours, often
+    into the predator's path, where the faster predator runs it down. What it knows is where
+    the escape came from: the neighbours that showed it (their velocity variance (4.8), the
+    change test or the active-mode LED code). It infers a predator on the line from there to
+    the centroid of the group it sees (where a predator hunting the group flies), ``lead`` m
+    before those neighbours at the moment it reads the escape and flying at ``speed``; it is
+    never drawn before them, and once abeam of the agent it stays abeam. The agent flees from
+    it with the Escape force (4.1)-(4.2), in the lateral escape's direction where the preset
+    has one, for as long as it stays Passive, and its Following force is scaled by
+    ``following``. The effect is the flash expansion of fish schools: the group parts round
+    the line along which the escape spread, before the predator arrives.
+    """
+
+    lead: float = 5.0  # m, how far before the neighbours that showed the escape the predator is
+    speed: float = 3.0  # m/s, the inferred predator's speed
+    following: float = 1.0  # 1, the share of the Following force (4.5) that is kept
+
+    def __post_init__(self) -> None:
+        for name in ("lead", "speed", "following"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"AlarmParams.{name} must be non-negative, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -214,6 +254,9 @@ class EscapeParams:
     change: ChangeParams | None = None
     # Beyond the thesis: the escape direction of LateralParams. None: (4.1), away from the predator.
     lateral: LateralParams | None = None
+    # Beyond the thesis: Passive agents flee from the predator they infer (AlarmParams). None:
+    # the thesis' Passive mode.
+    alarm: AlarmParams | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
@@ -374,6 +417,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "level"): LevelParams,
     (EscapeParams, "change"): ChangeParams,
     (EscapeParams, "lateral"): LateralParams,
+    (EscapeParams, "alarm"): AlarmParams,
     (ModeParams, "cohesion"): CohesionParams,
     (ModeParams, "separation"): SeparationParams,
 }
@@ -487,14 +531,16 @@ _PRESETS: dict[str, SwarmParams] = {
                               SeparationParams(d_max=4.0, d_s=2.0, k_1s=0.075, k_2s=1.069)),
             passive=ModeParams(CohesionParams(d_min=4.0, d_c=6.0, k_1c=0.1, k_2c=0.42),
                                SeparationParams(d_max=4.0, d_s=2.0, k_1s=0.075, k_2s=0.6293)),
-            obstacle=_obstacle(4.0), escape=replace(_velocity_escape(k_e=7.0, d_e2=10.0),
-                                                     delta_min_speed=0.2, lateral=LateralParams()),
+            # the escape's side committed (LateralParams.commit_margin), as in swarm-uvdar-level
+            obstacle=_obstacle(4.0), escape=replace(_velocity_escape(k_e=7.0, d_e2=10.0), delta_min_speed=0.2,
+                                                     lateral=LateralParams(commit_margin=1.0)),
             following=FollowingParams(k_f=1.0, d_f=1.0),
             braking=BrakingParams(r_0=2.9593, a=1.3364, p=2.0, gain=0.9106),
             neighbourhood=NeighbourhoodParams(k=8),
             notes=("Beyond the thesis, for swarms of 100-1,000 MAVs: Table B.1 (matlab-50) with the",
                    "topological neighbourhood, the braking term and the lateral escape; k, k_A, k_1C,",
-                   "k_2S (both modes) and the braking curve tuned by CMA-ES (sim tune)"),
+                   "k_2S (both modes) and the braking curve tuned by CMA-ES (sim tune); the escape's",
+                   "side committed"),
         ),
         SwarmParams(
             # sim tune examples/tune-swarm-uvdar.yaml (examples/swarm-100-uvdar-3d.yaml: Boids in
@@ -523,8 +569,11 @@ _PRESETS: dict[str, SwarmParams] = {
             normal=ModeParams(_NORMAL.cohesion, replace(_NORMAL.separation, k_2s=5.1214)),
             passive=ModeParams(replace(_PASSIVE_UVDAR.cohesion, k_1c=0.1033),
                                replace(_PASSIVE_UVDAR.separation, k_2s=4.9728)),
+            # The escape's side committed (LateralParams.commit_margin): with the side chosen
+            # afresh at every step a MAV on the predator's line swings between its changing
+            # neighbours' sides and is caught (bench_swarm: 1 run in 20 of swarm-100-uvdar)
             escape=replace(_led_escape(k_e=5.0, d_e1=10.0, d_e2=15.0, t_nd=2.0, t_esc=30.0),
-                           lateral=LateralParams()),
+                           lateral=LateralParams(commit_margin=1.0)),
             following=FollowingParams(k_f=0.3241, d_f=1.0),
             braking=BrakingParams(r_0=1.0248, a=2.4083, p=2.0, gain=0.6564),
             neighbourhood=NeighbourhoodParams(k=4),
@@ -532,7 +581,7 @@ _PRESETS: dict[str, SwarmParams] = {
             notes=("Beyond the thesis, for swarms of 100 MAVs on UVDAR: Table B.3 (gazebo-4-uvdar)",
                    "with the topological neighbourhood, the braking term, the lateral escape and",
                    "level flight; k, k_2S (both modes), k_1C^P, k_F, the braking curve and the",
-                   "altitude hold tuned by CMA-ES (sim tune)"),
+                   "altitude hold tuned by CMA-ES (sim tune); the escape's side committed"),
         ),
         SwarmParams(
             name="gazebo-6-states", r_b=8.0, normal=_NORMAL, passive=_PASSIVE_STATES,

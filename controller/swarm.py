@@ -10,7 +10,7 @@ positions reported by Active messages ``(N,R)``. Frames and units as in
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from types import SimpleNamespace
 
@@ -110,6 +110,7 @@ class SwarmMemory:
     change: ChangeState | None = None  # the change test's state (ChangeParams), aligned with prev_ids
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: Vec | None = None  # (N,) m, the altitudes level flight holds (LevelParams)
+    alarm: evasion.Alarm | None = None  # where each Passive agent read the escape (AlarmParams)
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -208,10 +209,11 @@ def _align(prev_ids: NDArray[np.int64], ids: NDArray[np.int64]) -> tuple[Mask, N
 
 def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delta_th: float,
                        min_speed: float = 0.0) -> Mask:
-    """Per agent: delta (4.8) above delta_TH for a neighbour within r_B seen at the last step too."""
+    """Per pair ``(N,K)``: delta (4.8) above delta_TH for a neighbour within r_B seen at the
+    last step too."""
     found, src = _align(mem.prev_ids, obs.nbr_ids)
     if not found.any():
-        return np.zeros(len(found), dtype=bool)
+        return found
     prev_v = mem.prev_vel.reshape(-1, 3)[src]
     now = obs.nbr_vel
     speed_now, speed_prev = obs.nbr_velocity_geometry[0], forces.norm(prev_v)
@@ -221,7 +223,7 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     evidence = found & near & (delta > delta_th)
     if min_speed > 0:
         evidence &= np.maximum(speed_now, speed_prev) > min_speed
-    return np.any(evidence, axis=1)
+    return evidence
 
 
 def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: ChangeParams) -> ChangeState:
@@ -276,6 +278,7 @@ class SwarmController:
         t_last = np.where(any_seen, t, mem.t_last_detection)
 
         change = _change_update(obs, mem, t, esc.change) if esc.change is not None else None
+        alarm = mem.alarm if mem.alarm is not None or esc.alarm is None else evasion.Alarm.empty(self.n)
         mode = mem.mode.copy()
         start = mem.t_passive_start.copy()
         by_msg = np.zeros(self.n, dtype=bool)
@@ -314,22 +317,28 @@ class SwarmController:
             assign(was_passive, NORMAL)
             near_nb = self.near(obs)
             if esc.passive_trigger is PassiveTrigger.LED_CODE:
-                evidence = np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
+                pairs = obs.nbr_active_code & obs.nbr_mask
             elif esc.passive_trigger is PassiveTrigger.VELOCITY:
-                evidence = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
+                pairs = _velocity_evidence(obs, mem, near_nb, esc.delta_th, esc.delta_min_speed)
             else:
-                evidence = np.zeros(self.n, dtype=bool)
+                pairs = np.zeros(obs.nbr_mask.shape, dtype=bool)
             if change is not None:  # beyond the thesis: besides the trigger (ChangeParams)
-                evidence |= np.any(near_nb & (change.g > esc.change.threshold), axis=1)
+                pairs = pairs | (near_nb & (change.g > esc.change.threshold))
+            evidence = np.any(pairs, axis=1)
+            if alarm is not None:  # beyond the thesis (AlarmParams): with Tmr
+                alarm = evasion.alarm_start(alarm, obs.position, obs.nbr_rel, obs.nbr_mask, pairs,
+                                            evidence & ~decided, t)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
             assign(np.ones(self.n, dtype=bool), NORMAL)
 
+        if alarm is not None:
+            alarm = replace(alarm, on=alarm.on & (mode == PASSIVE))
         self.memory = SwarmMemory(mode=mode, t_passive_start=start, t_last_detection=t_last,
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
                                   t_prev=mem.t_prev, change=change, predator_track=mem.predator_track,
-                                  z_ref=mem.z_ref)
+                                  z_ref=mem.z_ref, alarm=alarm)
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
     def near(self, obs: SwarmObservation) -> Mask:
@@ -350,8 +359,12 @@ class SwarmController:
         self._near = (obs, near)
         return near
 
-    def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded) -> dict[str, Vec]:
-        """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``."""
+    def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded,
+               inferred: tuple[Vec, Vec, Mask] | None = None) -> dict[str, Vec]:
+        """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``.
+
+        ``inferred``: the predators Passive agents infer (``evasion.Alarm.threat``: world
+        positions ``(N,3)``, velocities ``(N,3)``, where there is one ``(N,)``)."""
         p = self.params
         n = self.n
         # Modes change rarely from step to step: reuse the last per-agent parameter arrays.
@@ -385,9 +398,13 @@ class SwarmController:
             if p.escape.lateral is not None and track is not None:  # beyond the thesis (LateralParams)
                 vel, ok = track.velocity(p.escape.lateral)
                 group = _wsum(near.astype(np.float64), obs.nbr_rel) * inv_count
-                away = evasion.escape_directions(rel, vel, ok, group, p.escape.lateral)
+                away = evasion.escape_directions(rel, vel, ok, group, p.escape.lateral, track.side)
             f_e = _masked_sum(eps[..., None] * away, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
+        if inferred is not None:  # beyond the thesis: the alarm of Passive agents (AlarmParams)
+            group = _wsum(near.astype(np.float64), obs.nbr_rel) * inv_count
+            f_alarm = evasion.alarm_escape(inferred, obs.position, group, p.escape)
+            f_e = np.where((mode == PASSIVE)[:, None], f_alarm, f_e)
         f_o = np.zeros((n, 3))
         if p.obstacle is not None and obs.obstacles.values.shape[1]:
             po = p.obstacle
@@ -408,6 +425,8 @@ class SwarmController:
             eps = fp.k_f * np.log(fp.k_v * speed + fp.d_f)  # (4.6)
             f_f = _masked_sum(eps[..., None] * u_v, near) * inv_count  # (4.5)
             f_f = np.where((mode == PASSIVE)[:, None], f_f, 0.0)
+            if inferred is not None:  # AlarmParams.following: Following while the alarm holds
+                f_f = np.where(inferred[2][:, None], p.escape.alarm.following * f_f, f_f)
         terms = {"cohesion": f_c, "separation": f_s, "alignment": f_a, "obstacle": f_o,
                  "escape": f_e, "following": f_f}
         if obs.migration is not None:
@@ -445,7 +464,14 @@ class SwarmController:
             self.memory.prev_ids = obs.nbr_ids.copy()
             self.memory.prev_vel = obs.nbr_vel.copy()
         mode = self.memory.mode
-        terms = self.forces(obs, mode, predators)
+        alarm = self.memory.alarm
+        inferred = None
+        if alarm is not None and alarm.on.any():
+            inferred = alarm.threat(t, obs.position, self.params.escape.alarm)
+        terms = self.forces(obs, mode, predators, inferred)
+        if lateral is not None and lateral.commit_margin is not None:
+            self.memory.predator_track = evasion.commit(self.memory.predator_track, terms["escape"],
+                                                        mode == ACTIVE, lateral)
         total = sum(terms.values())
         if self.params.level is not None:  # beyond the thesis (params.LevelParams)
             if self.memory.z_ref is None:

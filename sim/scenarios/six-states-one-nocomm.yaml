@@ -32,7 +32,16 @@ predator:
 # Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
 # the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
 # along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
+# The escape is read by the change test (controller.params.ChangeParams): (4.8) compares two
+# consecutive velocities and reads a smooth escape late or never (Table 5.2 in 2.2 s, 5.4 never;
+# BENCHMARKS.md); and a Passive MAV flees from the predator it infers from the neighbours that
+# showed the escape (controller.params.AlarmParams): following the Active MAV alone, the
+# Passive MAVs of 5.4 were run down in most runs. `escape: {passive_trigger: velocity,
+# change: null, alarm: null}` reads (4.8) with its hover gate, and flies the thesis' Passive mode.
 params_override:
   escape:
     delta_min_speed: 0.2
     lateral: {}
+    passive_trigger: change
+    change: {}
+    alarm: {}

@@ -23,3 +23,4 @@ params_override:
   escape:
     passive_trigger: change
     change: {}
+    alarm: {}

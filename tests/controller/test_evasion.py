@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from controller import evasion
 from controller.escape import AgentState, EscapeController, Neighbours
-from controller.params import LateralParams, SwarmParams
+from controller.params import AlarmParams, LateralParams, SwarmParams
 
 P = LateralParams()
 
@@ -86,6 +88,46 @@ def test_the_side_is_the_local_groups():
     assert direction(rel=(-10.0, -3.0, 0.0), v=(3.0, 0, 0), group=(0.0, -4.0, 0.0))[1] > 0
 
 
+def test_a_committed_side_is_kept_until_the_agent_is_beyond_the_margin_on_the_other():
+    committed = LateralParams(commit_margin=1.0)
+    v = np.array([[3.0, 0.0, 0.0]])
+    right = np.array([[0.0, -1.0, 0.0]])
+
+    def turn(rel, group, params=committed, side=right, velocity=v):
+        return evasion.escape_directions(np.array([[rel]], float), velocity, np.array([True]),
+                                         np.array([group], float), params, side)[0, 0]
+
+    # On the line with the neighbours now to the left (+y): the side taken (right) is kept.
+    assert turn((-8.0, 0.0, 0.0), (0.0, 3.0, 0.0))[1] < -0.5
+    assert turn((-8.0, 0.0, 0.0), (0.0, 3.0, 0.0), params=P)[1] > 0.5  # without the margin: the group's
+    # Half a metre left of the line (within the margin): kept; two metres left: its own side.
+    assert turn((-8.0, -0.5, 0.0), (0.0, 3.0, 0.0))[1] < -0.5
+    assert turn((-8.0, -2.0, 0.0), (0.0, 3.0, 0.0))[1] > 0.5
+    # The predator has turned by 90 degrees: the old side is along its line, chosen afresh.
+    d = turn((0.0, 8.0, 0.0), (3.0, 0.0, 0.0), velocity=np.array([[0.0, -3.0, 0.0]]))
+    assert d[0] > 0.5
+    # No side taken: as without the margin.
+    np.testing.assert_allclose(turn((-8.0, 0.0, 0.0), (0.0, 3.0, 0.0), side=np.zeros((1, 3))),
+                               turn((-8.0, 0.0, 0.0), (0.0, 3.0, 0.0), params=P), atol=1e-12)
+
+
+def test_the_side_taken_is_the_escape_forces_across_the_predators_line():
+    track = evasion.PredatorTrack.empty(3)
+    for k in range(30):  # a predator flying +x at 3 m/s, seen by all three
+        track = evasion.track_step(track, np.tile([3.0 * 0.1 * k, 0.0, 5.0], (3, 1)), np.ones(3, bool),
+                                   0.1 * k, P)
+    escape = np.array([[1.0, -2.0, 0.3], [0.0, 0.0, 0.0], [1.0, 2.0, 0.0]])
+    side = evasion.commit(track, escape, np.array([True, True, False]), P).side
+    np.testing.assert_allclose(side[0], [0.0, -1.0, 0.0], atol=0.05)  # across and horizontal
+    np.testing.assert_allclose(side[1:], 0.0)  # no force yet, and an agent not Active: none
+    kept = evasion.commit(replace(track, side=side), np.zeros((3, 3)), np.array([True, True, True]), P)
+    np.testing.assert_allclose(kept.side[0], side[0])  # no force this step: the side taken before
+    slow = replace(track, v=track.v * 0.1)  # a near-still predator: (4.1), which takes no side
+    np.testing.assert_allclose(evasion.commit(slow, escape, np.ones(3, bool), P).side, 0.0)
+    gone = evasion.track_step(kept, np.zeros((3, 3)), np.zeros(3, bool), 10.0, P)
+    assert not gone.alive.any() and not gone.side.any()  # a dropped track forgets the side
+
+
 def test_the_filter_estimates_the_predators_velocity_and_forgets_it():
     rng = np.random.default_rng(0)
     track = evasion.PredatorTrack.empty(2)
@@ -124,6 +166,8 @@ def test_the_escape_force_turns_off_the_predators_path_with_the_same_gain():
 def test_lateral_parameters_are_checked():
     with pytest.raises(ValueError, match="prey_speed"):
         LateralParams(prey_speed=0.0)
+    with pytest.raises(ValueError, match="commit_margin"):
+        LateralParams(commit_margin=-1.0)
     with pytest.raises(ValueError, match="hold"):
         SwarmParams.from_dict({"escape": {"lateral": {"hold": -1.0}}},
                               base=SwarmParams.preset("gazebo-6-states"))
@@ -162,3 +206,80 @@ def test_the_vectorised_filter_is_filterpys_constant_velocity_filter():
         np.testing.assert_allclose(track.x[0], [kf.x[0] for kf in kfs], atol=1e-9)
         np.testing.assert_allclose(track.v[0], [kf.x[1] for kf in kfs], atol=1e-9)
         np.testing.assert_allclose(track.P[0], kfs[0].P, atol=1e-9)
+
+
+def test_the_alarm_infers_a_predator_on_the_line_from_the_neighbours_that_showed_the_escape():
+    # Agent 0 at the origin sees two neighbours; the one at (4, 0) showed the escape. Agent 1
+    # does not start an alarm.
+    position = np.zeros((2, 3))
+    rel = np.array([[[4.0, 0.0, 0.0], [-4.0, 3.0, 0.0]]] * 2)
+    showing = np.array([[True, False], [True, False]])
+    alarm = evasion.alarm_start(evasion.Alarm.empty(2), position, rel, np.ones((2, 2), bool), showing,
+                                np.array([True, False]), t=10.0)
+    np.testing.assert_allclose(alarm.base[0], [4.0, 0.0, 0.0])
+    centroid = np.array([0.0, 1.0, 0.0])  # the agent and both neighbours
+    line = centroid - alarm.base[0]
+    np.testing.assert_allclose(alarm.heading[0], line / np.linalg.norm(line))
+    assert alarm.on.tolist() == [True, False] and alarm.t[0] == 10.0
+    params = AlarmParams(lead=6.0, speed=3.0)
+    # At the alarm it is `lead` before the base: drawn at the base; 2 s on it has come 6 - 6 = 0 m
+    # past it; 3 s on, 3 m; it stops abeam of the agent.
+    for t, run in ((10.0, 0.0), (12.0, 0.0), (13.0, 3.0), (20.0, np.dot(-alarm.base[0], alarm.heading[0]))):
+        x, v, on = alarm.threat(t, position, params)
+        np.testing.assert_allclose(x[0], alarm.base[0] + run * alarm.heading[0], atol=1e-12)
+        np.testing.assert_allclose(v[0], 3.0 * alarm.heading[0])
+    assert on.tolist() == [True, False]
+    # An agent at the centroid takes the heading from the base to itself.
+    pair = np.array([[[4.0, 0, 0], [-4.0, 0, 0]]])
+    at_centre = evasion.alarm_start(evasion.Alarm.empty(1), np.zeros((1, 3)), pair, np.ones((1, 2), bool),
+                                    np.array([[True, False]]), np.array([True]), t=0.0)
+    np.testing.assert_allclose(at_centre.heading[0], [-1.0, 0.0, 0.0])
+
+
+def test_the_alarm_escape_is_the_escape_force_from_the_inferred_predator():
+    thesis = SwarmParams.preset("gazebo-6-states").escape
+    threat = (np.array([[3.0, 0.0, 5.0], [0.0, 0.0, 0.0]]), np.array([[-3.0, 0.0, 0.0]] * 2),
+              np.array([True, False]))
+    position = np.array([[0.0, 0.0, 5.0], [9.0, 9.0, 9.0]])
+    f = evasion.alarm_escape(threat, position, np.zeros((2, 3)), thesis)
+    gain = float(forces_gain(3.0, thesis))
+    np.testing.assert_allclose(f[0], [-gain, 0.0, 0.0])  # (4.1)-(4.2): straight away from it
+    np.testing.assert_allclose(f[1], 0.0)  # no alarm
+    lateral = replace(thesis, lateral=LateralParams())
+    g = evasion.alarm_escape(threat, position, np.zeros((2, 3)), lateral)[0]
+    assert np.linalg.norm(g) == pytest.approx(gain) and abs(g[1]) > 0.5 * gain  # off its line
+
+
+def forces_gain(d: float, escape) -> float:
+    from controller import forces
+
+    return forces.escape_gain(np.array([d]), escape.force)[0]
+
+
+def test_a_passive_agent_flees_from_the_neighbour_that_showed_the_code():
+    params = SwarmParams.from_dict({"escape": {"alarm": {"lead": 0.0, "following": 0.0}}},
+                                   base=SwarmParams.preset("gazebo-4-uvdar"))
+    thesis = SwarmParams.preset("gazebo-4-uvdar")
+    out = {}
+    for name, p in (("alarm", params), ("thesis", thesis)):
+        agent = EscapeController(0, p)
+        for k in range(3):  # the neighbour 3 m ahead (+x) flies away along +y showing the active code
+            nb = Neighbours(np.array([1]), np.array([[3.0, 0.0, 0.0]]), np.array([[0.0, 2.0, 0.0]]),
+                            np.array([k > 0]))
+            d = agent.step(AgentState([0.0, 0.0, 5.0], [0.0, 0.0, 0.0]), nb, np.zeros((0, 3)),
+                           np.zeros((0, 3)), [], 0.1 * k)
+        out[name] = d
+    assert out["alarm"].mode.value == "passive" and out["thesis"].mode.value == "passive"
+    np.testing.assert_allclose(out["thesis"].forces.escape, 0.0)  # the thesis' Passive mode: no escape
+    f = out["alarm"].forces.escape
+    # Read at 0.1 s: from there the inferred predator flies from the neighbour towards the pair's
+    # centroid (-x) at 3 m/s, 2.7 m from the agent at 0.2 s; the agent flees straight away from it.
+    np.testing.assert_allclose(f, [-forces_gain(2.7, params.escape), 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(out["alarm"].forces.following, 0.0)  # following 0: dropped
+    assert np.linalg.norm(out["thesis"].forces.following) > 0
+
+
+def test_alarm_parameters_are_checked():
+    for name in ("lead", "speed", "following"):
+        with pytest.raises(ValueError, match=name):
+            AlarmParams(**{name: -1.0})

@@ -38,7 +38,8 @@ def random_inputs(rng, k, pos, vel):
                                     "gazebo-4-uvdar+change", "gazebo-6-states+lateral",
                                     "obstacles-4-uvdar+lateral", "gazebo-6-states+topological",
                                     "gazebo-4-uvdar+topological", "swarm-states", "swarm-uvdar-level+level",
-                                    "obstacles-4-uvdar+level"])
+                                    "obstacles-4-uvdar+level", "gazebo-6-states+commit",
+                                    "gazebo-6-states+alarm", "gazebo-4-uvdar+alarm"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -51,6 +52,13 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         params = SwarmParams.from_dict({"escape": change}, base=params)
     if slide == "lateral":  # beyond the thesis: the escape leaves the predator's path
         params = SwarmParams.from_dict({"escape": {"lateral": {}}}, base=params)
+    if slide == "alarm":  # beyond the thesis: Passive agents flee from the predator they infer
+        alarm = {"alarm": {"following": 0.5}, "lateral": {}}
+        if name == "gazebo-6-states":
+            alarm.update(passive_trigger="change", change={})
+        params = SwarmParams.from_dict({"escape": alarm}, base=params)
+    if slide == "commit":  # beyond the thesis: the lateral escape keeps the side it has taken
+        params = SwarmParams.from_dict({"escape": {"lateral": {"commit_margin": 1.0}}}, base=params)
     if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged
         params = SwarmParams.from_dict({"neighbourhood": {"k": 3, "mean_separation": seed % 3 > 0}},
                                        base=params)

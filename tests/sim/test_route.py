@@ -67,15 +67,18 @@ def test_an_oversensitive_test_reads_escapes_on_the_route():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["six-states-all-nocomm", "six-states-one-nocomm"])
-def test_the_change_test_reads_tables_5_2_and_5_4_within_half_a_second(name):
-    """The change test against the scenarios' velocity variance (4.8) on the same run of a seed
-    the study does not use: t_r at most 0.5 s and defined, where (4.8) reads the smooth escape
-    late or never (Tables 5.2, 5.4: 0.92 s and 0.93 s in the thesis)."""
-    sc = with_escape(name, {"passive_trigger": "change", "change": {}}, duration=22.0)
-    m = compute(Simulation(sc, seed=106).run())
-    assert m["t_r"] is not None and m["t_r"] <= 0.5
-    assert m["false_escapes"] == 0
+def test_tables_5_2_and_5_4_are_read_within_half_a_second_and_flown_without_contact(name):
+    """As shipped (the change test, the alarm of the Passive MAVs) against the thesis' velocity
+    variance (4.8) and Passive mode on the same run of a seed the study does not use: t_r at
+    most 0.5 s and defined, no contact, where (4.8) reads the smooth escape late or never
+    (Tables 5.2, 5.4: 0.92 s and 0.93 s in the thesis)."""
     data = yaml.safe_load((BUILTIN_DIR / f"{name}.yaml").read_text())
     data["duration"] = 22.0
     shipped = compute(Simulation(parse(data), seed=106).run())
-    assert shipped["t_r"] is None or shipped["t_r"] > 1.0
+    assert shipped["t_r"] is not None and shipped["t_r"] <= 0.5
+    assert shipped["false_escapes"] == 0
+    assert shipped["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    thesis = with_escape(name, {"delta_min_speed": 0.2, "lateral": {}, "passive_trigger": "velocity",
+                                "change": None, "alarm": None}, duration=22.0)
+    m = compute(Simulation(thesis, seed=106).run())
+    assert m["t_r"] is None or m["t_r"] > 1.0
