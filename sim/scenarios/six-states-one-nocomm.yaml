@@ -35,9 +35,10 @@ predator:
 # The escape is read by the change test (controller.params.ChangeParams): (4.8) compares two
 # consecutive velocities and reads a smooth escape late or never (Table 5.2 in 2.2 s, 5.4 never;
 # BENCHMARKS.md); and a Passive MAV flees from the predator it infers from the neighbours that
-# showed the escape (controller.params.AlarmParams): following the Active MAV alone, the
-# Passive MAVs of 5.4 were run down in most runs. `escape: {passive_trigger: velocity,
-# change: null, alarm: null}` reads (4.8) with its hover gate, and flies the thesis' Passive mode.
+# showed the escape (controller.params.AlarmParams): in the thesis' Passive mode the MAVs that
+# read the escape of 5.4 follow the Active one into the predator's path and are run down in
+# most runs. `escape: {passive_trigger: velocity, change: null, alarm: null}` reads (4.8) with
+# its hover gate and flies the thesis' Passive mode.
 params_override:
   escape:
     delta_min_speed: 0.2
