@@ -337,6 +337,8 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
     if clustering is not None:
         points = nearest_per_cluster(points, clustering.link, clustering.relative_link)
     f_e = zero
+    # the neighbours' mean offset: the side of the lateral escape and of the alarm
+    group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
     if mode is EscapeMode.ACTIVE and len(predators_world):
         assert params.escape is not None
         rel = predators_world - obs.own.position
@@ -344,12 +346,10 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
         away = None  # (4.1)
         if lateral is not None and track is not None:  # beyond the thesis: LateralParams' direction
             vel, ok = track.velocity(lateral)
-            group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
             away = evasion.escape_directions(rel[None], vel, ok, group, lateral, track.side)[0]
         f_e = forces.escape(rel, params.escape.force, away)
     if mode is EscapeMode.PASSIVE and inferred is not None:  # beyond the thesis (AlarmParams)
         assert params.escape is not None
-        group = nb.rel_pos.mean(axis=0, keepdims=True) if len(nb) else np.zeros((1, 3))
         f_e = evasion.alarm_escape(inferred, obs.own.position[None], group, params.escape)[0]
     f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
            if params.obstacle is not None else zero)

@@ -388,6 +388,9 @@ class SwarmController:
             f_s = f_s / np.maximum(np.count_nonzero(w_s > 0, axis=1), 1)[:, None]
         f_a = p.alignment_k_a * _wsum(near.astype(np.float64), obs.nbr_vel) * inv_count  # (2.16)
         f_e = np.zeros((n, 3))
+        group = None  # the neighbours' mean offset: the side of the lateral escape and of the alarm
+        if p.escape is not None and (p.escape.lateral is not None or inferred is not None):
+            group = _wsum(near.astype(np.float64), obs.nbr_rel) * inv_count
         if p.escape is not None and predators.values.shape[1] and predators.mask.any():
             rel = predators.values - obs.position[:, None, :]
             d_e, u_e = forces.unit_vectors(rel)
@@ -397,12 +400,10 @@ class SwarmController:
             track = self.memory.predator_track
             if p.escape.lateral is not None and track is not None:  # beyond the thesis (LateralParams)
                 vel, ok = track.velocity(p.escape.lateral)
-                group = _wsum(near.astype(np.float64), obs.nbr_rel) * inv_count
                 away = evasion.escape_directions(rel, vel, ok, group, p.escape.lateral, track.side)
             f_e = _masked_sum(eps[..., None] * away, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
         if inferred is not None:  # beyond the thesis: the alarm of Passive agents (AlarmParams)
-            group = _wsum(near.astype(np.float64), obs.nbr_rel) * inv_count
             f_alarm = evasion.alarm_escape(inferred, obs.position, group, p.escape)
             f_e = np.where((mode == PASSIVE)[:, None], f_alarm, f_e)
         f_o = np.zeros((n, 3))
