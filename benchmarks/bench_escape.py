@@ -12,17 +12,22 @@ Closed-loop runs, per sensing and per test, over a sweep of the test's threshold
   switched off so that the test alone reads the escape), t_r and the share of runs in which
   every MAV read the escape (t_r defined).
 
-The tests: the thesis' velocity variance (4.8) over delta_TH, and the change test
-(``controller.params.ChangeParams``) over its threshold, each at its shipped setting and
-around it; (4.8) with the hover gate delta_min_speed 0.2 m/s (controller.params.EscapeParams: the
-thesis' test exactly false-alarms near hover). Seeds from 200 on: not those of the study.
+The tests: the thesis' velocity variance (4.8) over delta_TH, the change test
+(``controller.params.ChangeParams``) on the recent mean of the relative acceleration
+("change") and, under states sharing, on the residual of the neighbours' predicted Boids
+forces ("predicted", ``ChangeParams.predict``: what the states-sharing scenarios ship), each
+over its threshold around its setting; (4.8) with the hover gate delta_min_speed 0.2 m/s
+(controller.params.EscapeParams: the thesis' test exactly false-alarms near hover). The
+states-sharing rows all receive states within the scenarios' ``states_range``. Seeds from 200
+on: not those of the study.
 
-Run: ``python benchmarks/bench_escape.py [--quick] [--out FILE]``
+Run: ``python benchmarks/bench_escape.py [--quick] [--only SENSING] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -35,7 +40,7 @@ from sim.engine import Simulation
 from sim.metrics import compute
 from sim.scenario import BUILTIN_DIR, parse
 
-STATES_CHANGE = {"passive_trigger": "change", "change": {}}
+STATES_PREDICTED = {"predict": {}, "drift": 0.2}  # the shipped states-sharing scenarios' test
 UVDAR_CHANGE = {"drift": 0.7, "threshold": 0.5, "memory": 0.5, "smoothing": 1.0}  # four-uvdar-route-nocomm
 SENSINGS = {  # sensing -> (route scenario, escape table, sensing override)
     "states": ("six-states-route-nocomm", "six-states-one-nocomm", None),
@@ -51,6 +56,9 @@ def tests_for(sensing: str) -> list[tuple[str, float, dict]]:
     if sensing == "states":
         out += [("change", th, {"passive_trigger": "change", "change": {"threshold": th}})
                 for th in (0.005, 0.01, 0.02, 0.05, 0.1)]
+        out += [("predicted", th, {"passive_trigger": "change",
+                                   "change": {**STATES_PREDICTED, "threshold": th}})
+                for th in (0.005, 0.01, 0.02, 0.05)]
     else:
         out += [("change", th, {"passive_trigger": "change", "change": {**UVDAR_CHANGE, "threshold": th}})
                 for th in (0.1, 0.2, 0.3, 0.5, 1.0)]
@@ -77,13 +85,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer seeds")
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_escape.json")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--only", choices=list(SENSINGS),
+                    help="one sensing's rows, merged into the existing --out file's others")
     args = ap.parse_args(argv)
     seeds = {"states": 5 if args.quick else 10, "model": 3 if args.quick else 6,
              "render": 1 if args.quick else 2}
     start = time.perf_counter()
     rows = []
+    kept: list[dict] = []
+    if args.only is not None:
+        kept = [r for r in json.loads(args.out.read_text())["rows"] if r["sensing"] != args.only]
     with ProcessPoolExecutor(args.workers) as pool:
         for sensing, (route, table, override) in SENSINGS.items():
+            if args.only is not None and sensing != args.only:
+                continue
             sweep = tests_for(sensing)
             if sensing == "render":  # the shipped settings only: render runs take minutes
                 sweep = [s for s in sweep if (s[0], s[1]) in {("(4.8)", 0.75), ("change", 0.5)}]
@@ -105,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
                 }
                 rows.append(row)
                 print(row, flush=True)
+    rows = sorted(kept + rows, key=lambda r: list(SENSINGS).index(r["sensing"])) if kept else rows
     plot = args.out.with_suffix(".png")
     _plot(rows, plot)
     write_result(args.out, {"rows": rows, "seeds_from": 200, "seeds": seeds, "quick": args.quick,
@@ -120,7 +136,7 @@ def _plot(rows: list[dict], path: Path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharey=True)
     for ax, sensing in zip(axes, SENSINGS):
-        for test, marker in (("(4.8)", "o"), ("change", "s")):
+        for test, marker in (("(4.8)", "o"), ("change", "s"), ("predicted", "^")):
             sel = [r for r in rows if r["sensing"] == sensing and r["test"] == test]
             if not sel:
                 continue

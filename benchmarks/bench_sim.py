@@ -35,6 +35,10 @@ from bench_uvdar import _naive
 
 from sim.engine import Simulation
 from sim.scenario import load_sim_scenario, parse
+from sim.sensing_render import rig_photometry
+from synth_data.analytic import SensorParams
+from uvdar.markers import load_layout
+from uvdar.pose import SpreadModel
 
 
 def swarm_scenario(n: int, duration: float, params: str = "matlab-50"):
@@ -132,7 +136,10 @@ def render_run(n: int, duration: float, sparse: bool = True) -> dict:
                   "formation_yaw": 22.5},
         "predator": {"start": [39.0, 22.5, 5.0], "start_time": 0.0, "behaviour": {"centre": {"speed": 3.0}}},
     }
-    sim = Simulation(parse(data))
+    scenario = parse(data)
+    start = time.perf_counter()
+    sim = Simulation(scenario)  # a renderer and a decoder per camera and MAV
+    setup = time.perf_counter() - start
     sim.sensing.sparse = sparse
     start = time.perf_counter()
     result = sim.run()
@@ -141,7 +148,7 @@ def render_run(n: int, duration: float, sparse: bool = True) -> dict:
     return {"mavs": n, "frames": "sparse" if sparse else "dense", "simulated_s": duration, "wall_s": wall,
             "real_time_factor": duration / wall, "ms_per_camera_frame": 1e3 * wall / max(t["frames"], 1),
             "frames_rendered": t["frames"], "render_s": t["render_s"], "decode_s": t["decode_s"],
-            "control_and_rest_s": wall - t["render_s"] - t["decode_s"],
+            "control_and_rest_s": wall - t["render_s"] - t["decode_s"], "setup_s": setup,
             "finite": bool(np.isfinite(result.log.position).all())}
 
 
@@ -168,6 +175,10 @@ def render_rows(sizes: list[tuple[int, float]]) -> dict:
     two fisheyes) and with the CNN predator sensing, and the naive OpenCV pipeline's frames/s
     measured before and after them (its mean scales the targets)."""
     before = naive_fps()
+    start = time.perf_counter()  # what every render-sensing run of a process shares, made once
+    rig_photometry(SensorParams())
+    SpreadModel.from_layout(load_layout())
+    once = time.perf_counter() - start
     sparse, dense = [], []
     for n, d in sizes:  # in turn, so that both see the VM at the same speed
         sparse.append(render_run(n, d))
@@ -183,6 +194,7 @@ def render_rows(sizes: list[tuple[int, float]]) -> dict:
         s["speed_vs_dense"] = s["real_time_factor"] / d["real_time_factor"]
         s["target_scale"] = naive / 500.0  # the targets hold where the naive pipeline does 500 frames/s
     return {**four, "render_scaling": sparse, "render_scaling_dense": dense, "naive_fps_one_core": naive,
+            "render_setup_once_s": once,
             "naive_fps_before_after": [before, after],
             "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "
                             "generated 20-bit codes of cyclic Hamming distance 3"}

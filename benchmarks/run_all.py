@@ -710,14 +710,20 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                       f"(every pixel rendered and decoded), in the same run; the naive OpenCV pipeline "
                       f"did {sm['naive_fps_one_core']:.0f} frames/s on one rendered frame in it (the "
                       f"targets hold at 500).", ""]
+        if "render_setup_once_s" in sm:
+            lines[-1:-1] = [f"Setup: building the renderers and decoders of every camera of every MAV "
+                            f"(the column), after what all runs of a process share and make once, the "
+                            f"photometric calibration and the spot-spread table: "
+                            f"{sm['render_setup_once_s']:.1f} s.", ""]
         lines += [
             "| render sensing, MAVs | real time factor | ms per camera frame | render [s] | decode [s] | "
-            "control and rest [s] | dense frames: real time factor | sparse / dense |",
-            "|---|---|---|---|---|---|---|---|",
+            "control and rest [s] | setup [s] | dense frames: real time factor | sparse / dense |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         lines += [
             f"| {r['mavs']} | {r['real_time_factor']:.2f} | {_f(r.get('ms_per_camera_frame'))} | "
             f"{r['render_s']:.1f} | {r['decode_s']:.1f} | {r['control_and_rest_s']:.1f} | "
+            f"{_f(r.get('setup_s'))} | "
             f"{_f(dense.get(r['mavs'], {}).get('real_time_factor'))} | {_f(r.get('speed_vs_dense'))} |"
             for r in sm["render_scaling"]
         ]

@@ -19,9 +19,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controller import evasion, forces
-from controller.change import ChangeState, change_step
+from controller.change import ChangeState, Sight, change_step, predicted_forces, predicted_step
 from controller.obstacles import nearest_per_cluster
-from controller.params import ChangeParams, PassiveTrigger, SwarmParams
+from controller.params import PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 
@@ -111,6 +111,16 @@ class Message:
         object.__setattr__(self, "predators", forces.as_points(self.predators, "Message.predators"))
 
 
+@dataclass(frozen=True, eq=False)
+class LastSight:
+    """What the change test's prediction (``ChangeParams.predict``) keeps of the last step."""
+
+    position: Vec  # (3,) m, own position
+    position_before: Vec | None  # (3,) m, own position the step before
+    own_vel: Vec  # (3,) m/s, own velocity as the neighbours received it
+    neighbours: Neighbours  # as seen then
+
+
 @dataclass(frozen=True)
 class EscapeMemory:
     """What an agent remembers between control steps."""
@@ -126,6 +136,7 @@ class EscapeMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: float | None = None  # m, the altitude level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where the agent read the escape, while Passive (AlarmParams)
+    last: LastSight | None = None  # what the change test's prediction keeps (ChangeParams.predict)
 
 
 @dataclass(frozen=True)
@@ -183,19 +194,34 @@ def velocity_variance(v_now: ArrayLike, v_prev: ArrayLike) -> Vec:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)  # (4.8)
 
 
-def _change_memory(memory: EscapeMemory, nb: Neighbours, own_velocity: Vec, t: float,
-                   params: ChangeParams) -> dict[int, ChangeState]:
+def _change_memory(memory: EscapeMemory, obs: Observation, own_velocity: Vec, t: float,
+                   params: SwarmParams) -> dict[int, ChangeState]:
     """One step of the change test (controller.change) for each neighbour seen now."""
+    nb = obs.neighbours
+    change = params.escape.change
     if len(nb) == 0:
         return {}
     ids = [int(i) for i in nb.ids]
     blank = ChangeState.fresh(np.zeros(3))
     rows = [memory.change.get(i, blank) for i in ids]
-    prev = ChangeState(np.stack([r.u for r in rows]), np.stack([r.a_mean for r in rows]),
-                       np.array([r.g for r in rows]), np.array([r.age for r in rows]))
+    prev = ChangeState.stack(rows)
     known = np.array([i in memory.change for i in ids])
     dt = 0.0 if memory.t_previous is None else t - memory.t_previous
-    new = change_step(prev, known, nb.velocity - own_velocity, dt, params)
+    if change.predict is None:
+        new = change_step(prev, known, nb.velocity - own_velocity, dt, change)
+    else:  # as SwarmController: the states the neighbours decided on are those of the last step
+        last = memory.last
+        pos = obs.own.position
+        if last is None:
+            sight = Sight(nb.ids[None], nb.rel_pos[None], nb.velocity[None], np.zeros((1, 3)),
+                          own_velocity[None])
+        else:
+            before = last.position if last.position_before is None else last.position_before
+            seen = last.neighbours
+            sight = Sight(seen.ids[None], (seen.rel_pos + (last.position - pos))[None], seen.velocity[None],
+                          (before - pos)[None], last.own_vel[None])
+        force, view = predicted_forces(nb.ids[None], nb.rel_pos[None], nb.velocity[None], sight, params)
+        new = predicted_step(prev, known, nb.velocity, force[0], view[0], dt, change)
     return {i: new[k] for k, i in enumerate(ids)}
 
 
@@ -251,11 +277,14 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     last_predators = seen + own_pos if len(seen) else memory.last_predators
     prev_vel = {int(i): v.copy() for i, v in zip(obs.neighbours.ids, obs.neighbours.velocity)}
     own_ref = obs.own.velocity if obs.velocity_ref is None else obs.velocity_ref
-    change = (_change_memory(memory, obs.neighbours, own_ref, t, esc.change)
-              if esc.change is not None else {})
+    change = _change_memory(memory, obs, own_ref, t, params) if esc.change is not None else {}
+    last = None
+    if esc.change is not None and esc.change.predict is not None:
+        before = None if memory.last is None else memory.last.position
+        last = LastSight(own_pos.copy(), before, np.asarray(own_ref, float).copy(), obs.neighbours)
     base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
                    active_by_message=False, last_predators=last_predators, change=change, t_previous=t,
-                   alarm=None)
+                   alarm=None, last=last)
 
     # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode.
     if np.any(dist < esc.d_e1):

@@ -219,6 +219,51 @@ def braking_excess(distance: ArrayLike, closing: ArrayLike, p: BrakingParams) ->
     return np.maximum(np.asarray(closing, dtype=np.float64) - allowed, 0.0)
 
 
+def near_batch(dist: Vec, mask: NDArray[np.bool_], r_b: float, k: int | None = None) -> NDArray[np.bool_]:
+    """``neighbourhood`` for a batch ``(B,K)`` of neighbours at distances ``dist``, those in
+    ``mask`` seen: within r_B, with ``k`` only the k nearest of them (ties: the lower slot)."""
+    near = mask & (dist < r_b)
+    if k is not None and near.shape[1] > k:
+        ranked = np.where(near, dist, np.inf)
+        order = np.argsort(ranked, axis=1, kind="stable")[:, :k]  # stable, as argsort in neighbourhood
+        keep = np.zeros_like(near)
+        np.put_along_axis(keep, order, True, axis=1)
+        near &= keep
+    return near
+
+
+def weighted_sum(weights: Vec, values: Vec) -> Vec:
+    """``sum_k weights[b,k] values[b,k,:]`` ``(B,3)``, as a batched matrix product."""
+    return np.matmul(weights[:, None, :], values)[:, 0, :]
+
+
+def boids_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], nbr_vel: Vec, coh: CohesionParams,
+                sep: SeparationParams, k_a: float, mean_separation: bool = False) -> tuple[Vec, Vec, Vec]:
+    """Cohesion (2.3), Separation (2.10) and Alignment (2.16) ``(B,3)`` of a batch of agents
+    from their neighbours ``(B,K)`` at distances ``dist`` along ``unit`` ``(B,K,3)`` with
+    velocities ``nbr_vel``, those in ``near`` counting; ``coh`` and ``sep`` scalars or ``(B,1)``
+    arrays per agent; ``mean_separation`` as ``separation(mean=True)``."""
+    count = near.sum(axis=1)
+    inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
+    # Per-neighbour gains times the mask, then one weighted sum over neighbours each.
+    w_c = np.where(near, cohesion_gain(dist, coh), 0.0)
+    w_s = np.where(near, separation_gain(dist, sep), 0.0)
+    f_c = weighted_sum(w_c, unit) * inv_count  # (2.3)
+    f_s = -weighted_sum(w_s, unit)  # (2.10)
+    if mean_separation:  # separation(mean=True)
+        f_s = f_s / np.maximum(np.count_nonzero(w_s > 0, axis=1), 1)[:, None]
+    f_a = k_a * weighted_sum(near.astype(np.float64), nbr_vel) * inv_count  # (2.16)
+    return f_c, f_s, f_a
+
+
+def braking_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], rel_vel: Vec, p: BrakingParams) -> Vec:
+    """``braking`` ``(B,3)`` of a batch of agents from their neighbours ``(B,K)`` (as in
+    ``boids_batch``) moving at ``rel_vel`` ``(B,K,3)`` relative to them."""
+    closing = -np.einsum("nki,nki->nk", rel_vel, unit)
+    excess = np.where(near, braking_excess(dist, closing, p), 0.0)
+    return -p.gain * weighted_sum(excess, unit)
+
+
 def braking(rel_pos: ArrayLike, rel_vel: ArrayLike, p: BrakingParams) -> Vec:
     """Braking term (``BrakingParams``, beyond the thesis): minus the sum of ``gain`` times the
     excess closing speed along each unit line of sight, over the ``(n,3)`` neighbours at

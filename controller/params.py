@@ -127,6 +127,28 @@ class PassiveTrigger(str, Enum):
 
 
 @dataclass(frozen=True)
+class ResponseParams:
+    """How a MAV's position tracker answers a decision (``controller.vehicle``): its limits,
+    lag and feedback gains and the rate it runs at, the same for every MAV of a swarm. The
+    defaults are the thesis' MPC tracker as ``sim.scenario.LimitsSpec`` models it (50 Hz);
+    the simulator puts in the limits and rate of the scenario it flies."""
+
+    v_max: float = 2.0  # m/s
+    a_max: float = 3.0  # m/s^2
+    j_max: float = 20.0  # m/s^3
+    lag: float = 0.15  # s, first-order lag of the acceleration
+    k_p: float = 2.0  # 1/s^2, position feedback
+    k_d: float = 2.8  # 1/s, velocity feedback
+    rate: float = 50.0  # Hz, the tracker's update rate
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "v_max", "a_max", "j_max", "lag", "rate")
+        for name in ("k_p", "k_d"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"ResponseParams.{name} must be non-negative, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
 class ChangeParams:
     """Beyond the thesis: a CUSUM change test (Page 1954) on each neighbour's acceleration
     relative to the agent's own, which reads an escape from smooth motion (``controller.change``).
@@ -147,14 +169,38 @@ class ChangeParams:
     and the neighbour reveals an escape when ``g_k > threshold``. ``drift`` is the deviation
     that smooth flocking and sensing noise reach; ``threshold`` the velocity that a larger
     deviation must accumulate (detection after about ``threshold / (step - drift)`` s for a
-    step of the relative acceleration). The defaults suit states sharing (exact velocities);
-    UVDAR's filtered velocities need a larger drift (the shipped UVDAR scenarios say theirs).
+    step of the relative acceleration). The defaults suit exact velocities; UVDAR's filtered
+    velocities need a larger drift (the shipped UVDAR scenarios say theirs).
+
+    With ``predict`` the deviation is instead from what the neighbour would do if it flew
+    Boids in Normal mode, the likelihood-ratio idea of model-based fault detection
+    (Willsky 1976; Basseville and Nikiforov 1993): from the states the agent sees it computes
+    the neighbour's Normal-mode Total force (Cohesion, Separation, Alignment, and the
+    Migration term of a route), runs the neighbour's position tracker on it for a control
+    period (``ResponseParams``, ``controller.vehicle.respond``) and compares the velocity this
+    predicts with the one the neighbour shows next:
+
+        e_k = |v_k - v_hat_k| / dt                  v_hat_k: the predicted velocity
+
+    The deviation from the recent mean reads breathing of the flock (its accelerations
+    turning over a few seconds), a neighbour crossing r_B and a neighbour reaching its speed
+    limit as deviations of 0.2-0.4 m/s^2, as large as an escape's first steps at d_E1; the
+    prediction knows all three, and leaves the escape force, the Following force and Passive
+    mode's gains (which the neighbour flies and the prediction does not) as the deviation.
+    What it does not know (neighbours of the neighbour the agent does not see, obstacles,
+    sensing noise) stays in ``drift``; ``memory`` is then that of the residual's mean (see
+    ``controller.change.predicted_step``, ``docs/controller.md``), and ``smoothing`` is unused.
+    The shipped states-sharing scenarios fly it with drift 0.2 m/s^2 and threshold 0.01 m/s
+    (``benchmarks/bench_escape.py``).
     """
 
     drift: float = 0.3  # m/s^2, CUSUM reference value
     threshold: float = 0.02  # m/s, CUSUM decision interval h
     memory: float = 0.5  # s, time constant of the mean relative acceleration
     smoothing: float = 0.0  # s, time constant of an exponential smoothing of u; 0: none
+    # Beyond the mean: the deviation from the Boids prediction (ResponseParams). None: from the
+    # recent mean relative acceleration.
+    predict: ResponseParams | None = None
 
     def __post_init__(self) -> None:
         _check_positive(self, "drift", "threshold", "memory")
@@ -416,6 +462,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (SwarmParams, "neighbourhood"): NeighbourhoodParams,
     (SwarmParams, "level"): LevelParams,
     (EscapeParams, "change"): ChangeParams,
+    (ChangeParams, "predict"): ResponseParams,
     (EscapeParams, "lateral"): LateralParams,
     (EscapeParams, "alarm"): AlarmParams,
     (ModeParams, "cohesion"): CohesionParams,

@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import evasion, forces
-from controller.change import ChangeState, change_step
+from controller.change import ChangeState, Sight, change_step, predicted_forces, predicted_step
 from controller.escape import MAX_REPORTED, EscapeMode
-from controller.params import ChangeParams, PassiveTrigger, SwarmParams
+from controller.params import PassiveTrigger, SwarmParams
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -77,6 +77,9 @@ class SwarmObservation:
     # (states sharing: sent, a latency ago), against which the change test (ChangeParams) reads
     # their relative motion; None: ``velocity``
     velocity_ref: Vec | None = None
+    # 1/s: the route's gain, with which the change test's prediction (ChangeParams.predict)
+    # works out a neighbour's Migration term from the agent's own
+    migration_gain: float = 0.0
 
     @property
     def nbr_mask(self) -> Mask:
@@ -95,6 +98,24 @@ class SwarmObservation:
         return forces.unit_vectors(self.nbr_vel)
 
 
+@dataclass(frozen=True, eq=False)
+class LastStep:
+    """What the change test's prediction (``ChangeParams.predict``) keeps of the last step."""
+
+    position: Vec  # (N,3) own positions
+    position_before: Vec | None  # (N,3) own positions the step before
+    own_vel: Vec  # (N,3) own velocities as the neighbours received them (velocity_ref)
+    rel: Vec  # (N,K',3) the neighbours' positions relative to the agent, aligned with prev_ids
+    migration: tuple[Vec, Vec] | None  # own Migration terms and the velocities they were computed at
+
+    @staticmethod
+    def of(obs: SwarmObservation, before: LastStep | None) -> LastStep:
+        own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
+        mig = None if obs.migration is None else (obs.migration.copy(), obs.velocity.copy())
+        return LastStep(obs.position.copy(), None if before is None else before.position, own.copy(),
+                        obs.nbr_rel.copy(), mig)
+
+
 @dataclass
 class SwarmMemory:
     """Per-agent memory between control steps (arrays over the N agents)."""
@@ -111,6 +132,7 @@ class SwarmMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: Vec | None = None  # (N,) m, the altitudes level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where each Passive agent read the escape (AlarmParams)
+    last: LastStep | None = None  # what the change test's prediction keeps (ChangeParams.predict)
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -135,9 +157,7 @@ class SwarmDecision:
         return [MODES[m] for m in self.mode]
 
 
-def _wsum(weights: Vec, values: Vec) -> Vec:
-    """sum_k weights[n,k] values[n,k,:] -> (N,3), as a batched matrix product."""
-    return np.matmul(weights[:, None, :], values)[:, 0, :]
+_wsum = forces.weighted_sum
 
 
 def _masked_sum(values: Vec, mask: Mask) -> Vec:
@@ -226,18 +246,32 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     return evidence
 
 
-def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: ChangeParams) -> ChangeState:
+def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: SwarmParams) -> ChangeState:
     """The change test (controller.change) of every agent's neighbours, aligned with ``obs.nbr_ids``."""
+    change = params.escape.change
+    assert change is not None
     dt = 0.0 if mem.t_prev is None else t - mem.t_prev
     own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
-    u = obs.nbr_vel - own[:, None, :]
-    prev = mem.change  # laid out like mem.prev_ids
     found, src = _align(mem.prev_ids, obs.nbr_ids)
+    prev = mem.change  # laid out like mem.prev_ids
     if prev is None or not found.any():
-        return change_step(ChangeState.fresh(u), found, u, dt, params)
-    flat = ChangeState(prev.u.reshape(-1, 3), prev.a_mean.reshape(-1, 3), prev.g.reshape(-1),
-                       prev.age.reshape(-1))
-    return change_step(flat[src], found, u, dt, params)
+        prev = ChangeState.fresh(np.zeros(obs.nbr_vel.shape))
+    else:
+        prev = prev.reshape(-1)[src]
+    if change.predict is None:
+        return change_step(prev, found, obs.nbr_vel - own[:, None, :], dt, change)
+    last = mem.last
+    if last is None:  # the first step: the states of now stand in for those decided on
+        sight = Sight(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, np.zeros_like(obs.position), own)
+        mig = mig_v = None
+    else:  # the neighbours' states are a step old, and so were the states they decided on
+        before = last.position if last.position_before is None else last.position_before
+        sight = Sight(mem.prev_ids, last.rel + (last.position - obs.position)[:, None, :], mem.prev_vel,
+                      before - obs.position, last.own_vel)
+        mig, mig_v = last.migration if last.migration is not None else (None, None)
+    force, view = predicted_forces(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, sight, params, mig,
+                                   obs.migration_gain, mig_v)
+    return predicted_step(prev, found, obs.nbr_vel, force, view, dt, change)
 
 
 class SwarmController:
@@ -277,7 +311,7 @@ class SwarmController:
                           np.where(any_seen[:, None], seen_p.mask, last_p.mask))
         t_last = np.where(any_seen, t, mem.t_last_detection)
 
-        change = _change_update(obs, mem, t, esc.change) if esc.change is not None else None
+        change = _change_update(obs, mem, t, self.params) if esc.change is not None else None
         alarm = mem.alarm if mem.alarm is not None or esc.alarm is None else evasion.Alarm.empty(self.n)
         mode = mem.mode.copy()
         start = mem.t_passive_start.copy()
@@ -338,24 +372,24 @@ class SwarmController:
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
                                   t_prev=mem.t_prev, change=change, predator_track=mem.predator_track,
-                                  z_ref=mem.z_ref, alarm=alarm)
+                                  z_ref=mem.z_ref, alarm=alarm, last=self._last_step(obs, mem))
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
+
+    def _last_step(self, obs: SwarmObservation, mem: SwarmMemory) -> LastStep | None:
+        """What the change test's prediction keeps of this step (None without it)."""
+        esc = self.params.escape
+        if esc is None or esc.change is None or esc.change.predict is None:
+            return None
+        return LastStep.of(obs, mem.last)
 
     def near(self, obs: SwarmObservation) -> Mask:
         """The neighbours that count ``(N,K)``: within r_B (section 2.1), with
         ``params.neighbourhood`` only the k nearest of them (``forces.neighbourhood``)."""
         if self._near is not None and self._near[0] is obs:  # the transitions' and the forces'
             return self._near[1]
-        dist = obs.nbr_geometry[0]
-        near = obs.nbr_mask & (dist < self.params.r_b)
         hood = self.params.neighbourhood
-        if hood is not None and near.shape[1] > hood.k:
-            ranked = np.where(near, dist, np.inf)
-            # The k nearest per row in a stable order (ties: the lower slot), as argsort does.
-            order = np.argsort(ranked, axis=1, kind="stable")[:, :hood.k]
-            keep = np.zeros_like(near)
-            np.put_along_axis(keep, order, True, axis=1)
-            near &= keep
+        near = forces.near_batch(obs.nbr_geometry[0], obs.nbr_mask, self.params.r_b,
+                                 hood.k if hood is not None else None)
         self._near = (obs, near)
         return near
 
@@ -378,15 +412,8 @@ class SwarmController:
         near = self.near(obs)
         count = near.sum(axis=1)
         inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
-        # Per-neighbour gains times the mask, then one weighted sum over neighbours each.
-        w_c = np.where(near, forces.cohesion_gain(dist, coh), 0.0)
-        w_s = np.where(near, forces.separation_gain(dist, sep), 0.0)
-        f_c = _wsum(w_c, unit) * inv_count  # (2.3)
-        f_s = -_wsum(w_s, unit)  # (2.10)
-        if p.neighbourhood is not None and p.neighbourhood.mean_separation:
-            # forces.separation(mean=True)
-            f_s = f_s / np.maximum(np.count_nonzero(w_s > 0, axis=1), 1)[:, None]
-        f_a = p.alignment_k_a * _wsum(near.astype(np.float64), obs.nbr_vel) * inv_count  # (2.16)
+        mean_sep = p.neighbourhood is not None and p.neighbourhood.mean_separation
+        f_c, f_s, f_a = forces.boids_batch(dist, unit, near, obs.nbr_vel, coh, sep, p.alignment_k_a, mean_sep)
         f_e = np.zeros((n, 3))
         group = None  # the neighbours' mean offset: the side of the lateral escape and of the alarm
         if p.escape is not None and (p.escape.lateral is not None or inferred is not None):
@@ -433,10 +460,8 @@ class SwarmController:
         if obs.migration is not None:
             terms["migration"] = obs.migration
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)
-            b = p.braking
-            closing = np.einsum("nki,nki->nk", obs.velocity[:, None, :] - obs.nbr_vel, unit)
-            excess = np.where(near, forces.braking_excess(dist, closing, b), 0.0)
-            terms["braking"] = -b.gain * _wsum(excess, unit)  # forces.braking, batched
+            terms["braking"] = forces.braking_batch(dist, unit, near, obs.nbr_vel - obs.velocity[:, None, :],
+                                                    p.braking)
         return terms
 
     def step(self, obs: SwarmObservation, t: float, escape_enabled: bool = True) -> SwarmDecision:
@@ -461,9 +486,10 @@ class SwarmController:
             predators = Padded.empty(self.n)
             esc = self.params.escape
             if esc is not None and esc.change is not None:
-                self.memory.change = _change_update(obs, self.memory, t, esc.change)
+                self.memory.change = _change_update(obs, self.memory, t, self.params)
             self.memory.prev_ids = obs.nbr_ids.copy()
             self.memory.prev_vel = obs.nbr_vel.copy()
+            self.memory.last = self._last_step(obs, self.memory)
         mode = self.memory.mode
         alarm = self.memory.alarm
         inferred = None

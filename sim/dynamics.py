@@ -1,11 +1,9 @@
 """MAV and predator dynamics: position-controlled point masses with limits and lag.
 
-Each vehicle tracks a reference segment ``p(t) = p0 + v0 tau + a tau^2 / 2`` from
-the controller's last decision (2.29, 2.32) with feed-forward acceleration and PD
-feedback, like the MPC tracker the thesis used; the commanded acceleration
-passes a first-order lag (the tracker's and the attitude loop's delay) and is
-limited in norm and in rate (jerk); velocity is limited in norm. World frame,
-metres, seconds; arrays over ``N`` vehicles.
+Each vehicle tracks the reference segment of the controller's last decision by the
+tracking law of ``controller.vehicle`` (feed-forward and PD feedback, a first-order lag,
+limits on acceleration, jerk and velocity), like the MPC tracker the thesis used. World
+frame, metres, seconds; arrays over ``N`` vehicles.
 """
 
 from __future__ import annotations
@@ -15,8 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from controller.vehicle import GRAVITY, clip_norm, track_law
+
 Vec = NDArray[np.float64]
-GRAVITY = 9.81  # m/s^2
+__all__ = ["GRAVITY", "Limits", "PointMasses", "RowLimits", "clip_norm", "track"]
 
 
 @dataclass(frozen=True)
@@ -51,12 +51,6 @@ class PointMasses:
         return PointMasses(p, np.zeros_like(p), np.zeros_like(p))
 
 
-def clip_norm(x: Vec, limit: float | Vec) -> Vec:
-    """Rows of ``x`` ``(N,3)`` scaled down to norms of at most ``limit`` (scalar or ``(N,1)``)."""
-    n = np.sqrt(np.einsum("ij,ij->i", x, x))[:, None]
-    return x * np.minimum(1.0, limit / np.maximum(n, 1e-12))
-
-
 @dataclass(frozen=True)
 class RowLimits:
     """Limits per vehicle, ``(N,1)`` arrays, so that swarm and predator step together."""
@@ -78,16 +72,6 @@ class RowLimits:
 
 def track(state: PointMasses, p_ref: Vec, v_ref: Vec, a_ref: Vec, limits: Limits | RowLimits, dt: float,
           active: NDArray[np.bool_] | None = None) -> PointMasses:
-    """Advance ``dt`` s tracking the references ``(N,3)``; vehicles not ``active`` fall freely."""
-    a_cmd = a_ref + limits.k_p * (p_ref - state.p) + limits.k_d * (v_ref - state.v)
-    a_cmd = clip_norm(a_cmd, limits.a_max)
-    a_lagged = state.a + (a_cmd - state.a) * np.minimum(1.0, dt / limits.lag)
-    a_new = state.a + clip_norm(a_lagged - state.a, limits.j_max * dt)
-    if active is not None:
-        a_new = np.where(active[:, None], a_new, [0.0, 0.0, -GRAVITY])
-    v_new = state.v + a_new * dt
-    if active is not None:
-        v_new = np.where(active[:, None], clip_norm(v_new, limits.v_max), v_new)
-    else:
-        v_new = clip_norm(v_new, limits.v_max)
-    return PointMasses(state.p + v_new * dt, v_new, a_new)
+    """Advance ``dt`` s tracking the references ``(N,3)`` (``controller.vehicle.track_law``);
+    vehicles not ``active`` fall freely."""
+    return PointMasses(*track_law(state.p, state.v, state.a, p_ref, v_ref, a_ref, limits, dt, active))

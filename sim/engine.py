@@ -159,7 +159,8 @@ class Simulation:
             obs = replace(obs, predators=self.cnn.perceive(s.mavs.p, self.sensing.seers & s.flying,
                                                            s.predator.p[0], s.predator.v[0], s.obstacles))
         if self.route is not None:
-            obs = replace(obs, migration=self.route.migration(t, obs.velocity))
+            obs = replace(obs, migration=self.route.migration(t, obs.velocity),
+                          migration_gain=self.route.gain)
         decision = self.controller.step(obs, t, escape_enabled=t >= self.sc.spec.escape_after)
         if isinstance(self.sensing, StatesSharing):
             self.sensing.last_decision = decision

@@ -6,7 +6,7 @@ naming the file and the key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -19,7 +19,7 @@ from pydantic import (
     model_validator,
 )
 
-from controller.params import SwarmParams
+from controller.params import ResponseParams, SwarmParams
 from sim.comm import ChannelParams
 from sim.dynamics import Limits
 from synth_data.spec import OneOf, Strict, builtin_or_file, format_error, read_mapping
@@ -185,6 +185,10 @@ class SimScenarioSpec(Strict):
     # front one too (both beyond the thesis)
     uvdar_rig: Literal["left-right", "left-right-back", "left-right-back-front"] = "left-right"
     max_neighbours: int = Field(128, ge=1)
+    # --sensing states: the range (m) within which a MAV receives the others' states; None:
+    # 1.2 r_B, a little beyond the neighbours that Boids counts. The change test's prediction
+    # (controller.params.ChangeParams.predict) needs the neighbours' neighbours: 2 r_B or more.
+    states_range: PositiveFloat | None = None
     obstacle_sensing: Literal["lidar", "ideal"] = "lidar"
     lidar_step_deg: PositiveFloat = 0.5
     lidar_range: PositiveFloat = 25.0
@@ -261,6 +265,18 @@ class SimScenario:
         return np.column_stack([x, y, z]) * sw.spacing + sw.centre
 
 
+def _with_tracker(params: SwarmParams, spec: SimScenarioSpec) -> SwarmParams:
+    """The change test's prediction (``ChangeParams.predict``) with the tracker the scenario's
+    MAVs fly: their limits and the physics rate, whatever the parameters said."""
+    esc = params.escape
+    if esc is None or esc.change is None or esc.change.predict is None:
+        return params
+    lim = spec.swarm.limits
+    tracker = ResponseParams(v_max=lim.v_max, a_max=lim.a_max, j_max=lim.j_max, lag=lim.lag, k_p=lim.k_p,
+                             k_d=lim.k_d, rate=spec.rates.physics)
+    return replace(params, escape=replace(esc, change=replace(esc.change, predict=tracker)))
+
+
 def builtin_scenarios() -> list[str]:
     """Names of the built-in simulation scenarios."""
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.yaml"))
@@ -281,6 +297,7 @@ def parse(data: Any, source: Path | None = None) -> SimScenario:
                 params_path = source.parent / params_path
             base = load_swarm_params(params_path)
         params = SwarmParams.from_dict(spec.params_override, base=base) if spec.params_override else base
+        params = _with_tracker(params, spec)
         bursts = tuple((b.start, b.end) for b in spec.faults.loss_bursts)
         channel = ChannelParams(latency=spec.comm.latency, loss=spec.comm.loss, range=spec.comm.range,
                                 bursts=bursts)

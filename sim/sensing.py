@@ -75,7 +75,7 @@ class StatesSharing:
             self.seers[:] = True
         else:
             self.seers[sc.predator.seer] = True
-        self.r_sense = sc.params.r_b * 1.2
+        self.r_sense = sc.spec.states_range if sc.spec.states_range is not None else sc.params.r_b * 1.2
         self.k = min(sc.spec.max_neighbours, n - 1)
         self._slot_ids: NDArray[np.int64] | None = None  # fixed neighbour slots of small swarms
         self.last_decision: SwarmDecision | None = None

@@ -73,7 +73,7 @@ class History:
 
 
 @functools.lru_cache(maxsize=4)
-def _photometry(sensor: SensorParams) -> Photometry:
+def rig_photometry(sensor: SensorParams) -> Photometry:
     """The rig's cameras' photometric calibration on the analytic renderer (once a process,
     ~3 s: the cameras of the default rig are one model)."""
     return calibrate_photometry(default_rig().cameras[0], load_layout(), load_codes(bit_rate=FPS), sensor)
@@ -119,7 +119,7 @@ class UvdarRenderSensing(UvdarModelSensing):
         rig = named_rig(sc_.spec.uvdar_rig)
         self.rig = rig
         self.scenes, self.renderers, self.decoders = [], [], []
-        photometry = _photometry(SensorParams()) if sc_.spec.uvdar_photometry else None
+        photometry = rig_photometry(SensorParams()) if sc_.spec.uvdar_photometry else None
         offsets = rng.uniform(0.3, 0.7, n + 1) / FPS
         for i in range(n):
             others = [j for j in range(n) if j != i]

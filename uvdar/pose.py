@@ -40,7 +40,21 @@ class SpreadModel:
     @staticmethod
     def from_layout(layout: LedLayout, cos_min: float = 0.2, samples: int = 720,
                     elevations: tuple[float, ...] = (-0.3, 0.0, 0.3)) -> SpreadModel:
-        """Tabulate over yaw (and a few view elevations, rad) for ``layout``."""
+        """Tabulate over yaw (and a few view elevations, rad) for ``layout``.
+
+        Once a process per layout and setting: every decoder of a closed loop (three cameras
+        on each of N MAVs) reads the same layout, and the table takes ~0.1 s to build. The
+        model's arrays are read-only, as the decoders share it."""
+        key = (layout.position.tobytes(), layout.direction.tobytes(), float(cos_min), int(samples),
+               tuple(float(e) for e in elevations))
+        model = _SPREAD_MODELS.get(key)
+        if model is None:
+            model = _SPREAD_MODELS[key] = SpreadModel._tabulate(layout, cos_min, samples, elevations)
+        return model
+
+    @staticmethod
+    def _tabulate(layout: LedLayout, cos_min: float, samples: int,
+                  elevations: tuple[float, ...]) -> SpreadModel:
         spots, inverse = np.unique(np.round(layout.position, 6), axis=0, return_inverse=True)
         inverse = inverse.ravel()
         k = len(spots)
@@ -60,7 +74,12 @@ class SpreadModel:
                 widths[len(vis)].append(float(gaps.max()))
         mean = np.array([np.mean(w) if w else np.nan for w in widths])
         std = np.array([np.std(w) if w else np.nan for w in widths])
+        mean.flags.writeable = False
+        std.flags.writeable = False
         return SpreadModel(mean=mean, std=std, spot_count=k)
+
+
+_SPREAD_MODELS: dict[tuple, SpreadModel] = {}  # SpreadModel.from_layout's tables, by layout and setting
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,6 +1,6 @@
 # 6 MAVs, states sharing, no predator, without communication: the swarm flies a square route
 # with 90 degree turns at 2 m/s. No MAV may read an escape (issue: no false escapes); the
-# escape test is the one of the states-sharing tables 5.2 and 5.4.
+# escape test, and the range of states sharing, are those of the states-sharing tables 5.2 and 5.4.
 name: six-states-route-nocomm
 description: 6 MAVs, states sharing, no predator, a square route with 90 degree turns at
   2 m/s, without communication (no escape may be read)
@@ -9,6 +9,7 @@ seed: 0
 params: gazebo-6-states
 communication: false
 sensing: states
+states_range: 20.0
 swarm:
   count: 6
   formation: grid
@@ -22,5 +23,5 @@ route:
 params_override:
   escape:
     passive_trigger: change
-    change: {}
+    change: {predict: {}, drift: 0.2, threshold: 0.01}
     alarm: {}

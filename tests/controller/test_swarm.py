@@ -39,7 +39,8 @@ def random_inputs(rng, k, pos, vel):
                                     "obstacles-4-uvdar+lateral", "gazebo-6-states+topological",
                                     "gazebo-4-uvdar+topological", "swarm-states", "swarm-uvdar-level+level",
                                     "obstacles-4-uvdar+level", "gazebo-6-states+commit",
-                                    "gazebo-6-states+alarm", "gazebo-4-uvdar+alarm"])
+                                    "gazebo-6-states+alarm", "gazebo-4-uvdar+alarm",
+                                    "gazebo-6-states+predict", "swarm-states+predict"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -57,6 +58,9 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         if name == "gazebo-6-states":
             alarm.update(passive_trigger="change", change={})
         params = SwarmParams.from_dict({"escape": alarm}, base=params)
+    if slide == "predict":  # beyond the thesis: the change test on the residual of a Boids prediction
+        predict = {"passive_trigger": "change", "change": {"predict": {}, "drift": 0.2, "threshold": 0.01}}
+        params = SwarmParams.from_dict({"escape": predict}, base=params)
     if slide == "commit":  # beyond the thesis: the lateral escape keeps the side it has taken
         params = SwarmParams.from_dict({"escape": {"lateral": {"commit_margin": 1.0}}}, base=params)
     if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged

@@ -82,3 +82,29 @@ def test_tables_5_2_and_5_4_are_read_within_half_a_second_and_flown_without_cont
                                 "change": None, "alarm": None}, duration=22.0)
     m = compute(Simulation(thesis, seed=106).run())
     assert m["t_r"] is None or m["t_r"] > 1.0
+
+
+@pytest.mark.slow
+def test_a_hovering_swarm_reads_no_escape_from_the_prediction_where_the_mean_misreads_it():
+    """The swarm of Table 5.4 without its predator, 30 s: with the residual of the Boids
+    prediction (as shipped) nobody leaves Normal mode; the test on the recent mean of the
+    relative acceleration reads the flock's breathing as escapes."""
+    data = yaml.safe_load((BUILTIN_DIR / "six-states-one-nocomm.yaml").read_text())
+    data.pop("predator")
+    data["duration"] = 30.0
+    assert compute(Simulation(parse(data), seed=108).run())["false_escapes"] == 0
+    data["params_override"]["escape"]["change"] = {"threshold": 0.02}  # predict: null, the defaults
+    assert compute(Simulation(parse(data), seed=108).run())["false_escapes"] > 0
+
+
+def test_states_sharing_reaches_as_far_as_the_scenario_says():
+    """``states_range``: the neighbours' neighbours the prediction needs (20 m) against the
+    default 1.2 r_B (9.6 m with Table B.2)."""
+    data = yaml.safe_load((BUILTIN_DIR / "six-states-one-nocomm.yaml").read_text())
+    data["swarm"] = {"count": 2, "formation": "grid", "spacing": 15.0, "centre": [0.0, 0.0, 5.0]}
+    data["predator"]["seer"] = 0
+    for states_range, seen in ((20.0, True), (None, False)):
+        data["states_range"] = states_range
+        sim = Simulation(parse(data), seed=0)
+        obs = sim.sensing.perceive(sim.state, 0.0)
+        assert bool((obs.nbr_ids >= 0).any()) is seen

@@ -10,7 +10,7 @@ from synth_data.scenario import load_scenario
 from synth_data.uvdar_style import UvdarStyleRenderer, disc_size
 from uvdar.decode import DecoderParams, UvdarDecoder
 from uvdar.detect import Blobs, detect_blobs, detect_fast_ring
-from uvdar.markers import CodeSet, load_codes, load_layout
+from uvdar.markers import CodeSet, LedLayout, load_codes, load_layout
 from uvdar.pose import SpreadModel, estimate_position
 from uvdar.track import FrequencyMatcher, MarkerTracker, SequenceMatcher, TrackerParams
 
@@ -390,3 +390,16 @@ def test_rig_fusion_keeps_the_least_range_bound_from_the_body_origin():
     unbounded = {k: TargetEstimates(0, 0.0, v.target, v.position, v.covariance, v.n_markers, v.code)
                  for k, v in parts.items()}
     assert np.isinf(fuse_rig(unbounded, rig).range_max[0])
+
+
+def test_the_spread_table_is_made_once_per_layout_and_shared_read_only():
+    """Every decoder of a closed loop (three cameras on each of N MAVs) reads one table per
+    layout and setting; no decoder can change it for the others."""
+    layout = load_layout()
+    model = SpreadModel.from_layout(layout)
+    assert SpreadModel.from_layout(load_layout()) is model
+    assert not model.mean.flags.writeable and not model.std.flags.writeable
+    other = SpreadModel.from_layout(layout, samples=90)
+    assert other is not model and other.spot_count == model.spot_count
+    shifted = LedLayout(layout.position * 2.0, layout.direction, layout.signal_id, layout.led_type)
+    np.testing.assert_allclose(SpreadModel.from_layout(shifted).mean, 2.0 * model.mean)
