@@ -186,7 +186,8 @@ def headline(out: Path) -> list[str]:
     if es:
         change_at = {"states": 0.02, "model": 0.5, "render": 0.5}
         for r in es["rows"]:
-            if (r["test"], r["threshold"]) in {("(4.8)", 0.75), ("change", change_at[r["sensing"]])}:
+            if (r["test"], r["threshold"]) in {("(4.8)", 0.75), ("change", change_at[r["sensing"]]),
+                                               ("predicted", 0.01)}:
                 worst = max(r["false_escape_rate"], r.get("false_escape_rate_hover", 0.0))
                 rows.append(_row(f"false escapes without predator (route, hover), {r['test']} at "
                                  f"{r['threshold']:g}, {r['sensing']} sensing", "0",
@@ -529,9 +530,11 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "t_r in Table 5.4 "
             "(states) or 5.8 (UVDAR, the active-mode LED code off), over each test's threshold. "
             "(4.8) with the hover gate of 0.2 m/s; t_r < 0 is an escape read before any MAV saw "
-            "the predator. The built-in scenarios without communication fly (4.8) at 0.75 (states "
-            "sharing) or the LED code (UVDAR); the change test's settings are 0.02 (states) and 0.5 "
-            "(`four-uvdar-route-nocomm`).",
+            "the predator. The states-sharing scenarios without communication fly the change test "
+            "on the residual of the Boids prediction ('predicted') at 0.01, receiving states within "
+            "20 m (`states_range`, for every states row here); the UVDAR ones the LED code. The "
+            "change test on the recent mean ('change') is at its defaults at 0.02 (states) and at "
+            "the setting of `four-uvdar-route-nocomm` at 0.5 (UVDAR).",
             "",
             "| sensing | test | threshold | false escapes, route | false escapes, hover | median t_r [s] "
             "| max t_r [s] | runs read | MAV-predator contacts |",
@@ -711,10 +714,10 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                       f"did {sm['naive_fps_one_core']:.0f} frames/s on one rendered frame in it (the "
                       f"targets hold at 500).", ""]
         if "render_setup_once_s" in sm:
-            lines[-1:-1] = [f"Setup: building the renderers and decoders of every camera of every MAV "
-                            f"(the column), after what all runs of a process share and make once, the "
-                            f"photometric calibration and the spot-spread table: "
-                            f"{sm['render_setup_once_s']:.1f} s.", ""]
+            lines += [f"Setup: building the renderers and decoders of every camera of every MAV "
+                      f"(the column), after what all runs of a process share and make once, the "
+                      f"photometric calibration and the spot-spread table: "
+                      f"{sm['render_setup_once_s']:.1f} s.", ""]
         lines += [
             "| render sensing, MAVs | real time factor | ms per camera frame | render [s] | decode [s] | "
             "control and rest [s] | setup [s] | dense frames: real time factor | sparse / dense |",
