@@ -1,9 +1,12 @@
 """The change test that reads an escape from a neighbour's motion (beyond the thesis).
 
 ``controller.params.ChangeParams`` states the test and why. This module holds its one
-step, vectorised over any batch of (agent, neighbour) pairs, so that the single-agent
+step on the recent mean of the relative acceleration (``change_step``) and on the residual
+of a Boids prediction (``predicted_forces``, ``predicted_step``: ``ChangeParams.predict``),
+vectorised over any batch of (agent, neighbour) pairs, so that the single-agent
 ``EscapeController`` and the swarm-wide ``SwarmController`` run the same arithmetic.
-Velocities in m/s in one world-aligned frame, times in s.
+Velocities in m/s in one world-aligned frame, times in s. The prediction costs
+O(B K^2) per step for B agents that see K neighbours each.
 """
 
 from __future__ import annotations

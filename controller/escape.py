@@ -113,10 +113,9 @@ class Message:
 
 @dataclass(frozen=True, eq=False)
 class LastSight:
-    """What the change test's prediction (``ChangeParams.predict``) keeps of the last step."""
+    """What the change test's prediction (``ChangeParams.predict``) keeps of a step."""
 
     position: Vec  # (3,) m, own position
-    position_before: Vec | None  # (3,) m, own position the step before
     own_vel: Vec  # (3,) m/s, own velocity as the neighbours received it
     neighbours: Neighbours  # as seen then
 
@@ -136,7 +135,7 @@ class EscapeMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: float | None = None  # m, the altitude level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where the agent read the escape, while Passive (AlarmParams)
-    last: LastSight | None = None  # what the change test's prediction keeps (ChangeParams.predict)
+    history: tuple[LastSight, ...] = ()  # the change test's prediction's last steps, the latest last
 
 
 @dataclass(frozen=True)
@@ -210,16 +209,16 @@ def _change_memory(memory: EscapeMemory, obs: Observation, own_velocity: Vec, t:
     if change.predict is None:
         new = change_step(prev, known, nb.velocity - own_velocity, dt, change)
     else:  # as SwarmController: the states the neighbours decided on are those of the last step
-        last = memory.last
+        hist = memory.history
         pos = obs.own.position
-        if last is None:
+        if not hist:
             sight = Sight(nb.ids[None], nb.rel_pos[None], nb.velocity[None], np.zeros((1, 3)),
                           own_velocity[None])
         else:
-            before = last.position if last.position_before is None else last.position_before
-            seen = last.neighbours
-            sight = Sight(seen.ids[None], (seen.rel_pos + (last.position - pos))[None], seen.velocity[None],
-                          (before - pos)[None], last.own_vel[None])
+            lag = change.predict.latency
+            seen, sent = hist[max(len(hist) - lag, 0)], hist[max(len(hist) - 2 * lag, 0)]
+            sight = Sight(seen.neighbours.ids[None], (seen.neighbours.rel_pos + (seen.position - pos))[None],
+                          seen.neighbours.velocity[None], (sent.position - pos)[None], seen.own_vel[None])
         force, view = predicted_forces(nb.ids[None], nb.rel_pos[None], nb.velocity[None], sight, params)
         new = predicted_step(prev, known, nb.velocity, force[0], view[0], dt, change)
     return {i: new[k] for k, i in enumerate(ids)}
@@ -278,13 +277,13 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     prev_vel = {int(i): v.copy() for i, v in zip(obs.neighbours.ids, obs.neighbours.velocity)}
     own_ref = obs.own.velocity if obs.velocity_ref is None else obs.velocity_ref
     change = _change_memory(memory, obs, own_ref, t, params) if esc.change is not None else {}
-    last = None
+    history: tuple[LastSight, ...] = ()
     if esc.change is not None and esc.change.predict is not None:
-        before = None if memory.last is None else memory.last.position
-        last = LastSight(own_pos.copy(), before, np.asarray(own_ref, float).copy(), obs.neighbours)
+        now = LastSight(own_pos.copy(), np.asarray(own_ref, float).copy(), obs.neighbours)
+        history = (*memory.history, now)[-2 * esc.change.predict.latency:]
     base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
                    active_by_message=False, last_predators=last_predators, change=change, t_previous=t,
-                   alarm=None, last=last)
+                   alarm=None, history=history)
 
     # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode.
     if np.any(dist < esc.d_e1):

@@ -129,9 +129,10 @@ class PassiveTrigger(str, Enum):
 @dataclass(frozen=True)
 class ResponseParams:
     """How a MAV's position tracker answers a decision (``controller.vehicle``): its limits,
-    lag and feedback gains and the rate it runs at, the same for every MAV of a swarm. The
-    defaults are the thesis' MPC tracker as ``sim.scenario.LimitsSpec`` models it (50 Hz);
-    the simulator puts in the limits and rate of the scenario it flies."""
+    lag and feedback gains and the rate it runs at, the same for every MAV of a swarm, and the
+    latency of the states the agent receives. The defaults are the thesis' MPC tracker as
+    ``sim.scenario.LimitsSpec`` models it (50 Hz) and states a control step late; the
+    simulator puts in the limits, rate and latency of the scenario it flies."""
 
     v_max: float = 2.0  # m/s
     a_max: float = 3.0  # m/s^2
@@ -140,9 +141,15 @@ class ResponseParams:
     k_p: float = 2.0  # 1/s^2, position feedback
     k_d: float = 2.8  # 1/s, velocity feedback
     rate: float = 50.0  # Hz, the tracker's update rate
+    # control steps a neighbour's state takes to arrive (states sharing's latency): the
+    # neighbours decided on states as old again
+    latency: int = 1
 
     def __post_init__(self) -> None:
         _check_positive(self, "v_max", "a_max", "j_max", "lag", "rate")
+        if not (isinstance(self.latency, int) and self.latency >= 1):
+            raise ValueError(f"ResponseParams.latency must be a whole number of steps >= 1, "
+                             f"got {self.latency!r}")
         for name in ("k_p", "k_d"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ResponseParams.{name} must be non-negative, got {getattr(self, name)}")

@@ -100,20 +100,21 @@ class SwarmObservation:
 
 @dataclass(frozen=True, eq=False)
 class LastStep:
-    """What the change test's prediction (``ChangeParams.predict``) keeps of the last step."""
+    """What the change test's prediction (``ChangeParams.predict``) keeps of a step."""
 
     position: Vec  # (N,3) own positions
-    position_before: Vec | None  # (N,3) own positions the step before
     own_vel: Vec  # (N,3) own velocities as the neighbours received them (velocity_ref)
-    rel: Vec  # (N,K',3) the neighbours' positions relative to the agent, aligned with prev_ids
+    ids: NDArray[np.int64]  # (N,K') the neighbours seen
+    rel: Vec  # (N,K',3) their positions relative to the agent
+    vel: Vec  # (N,K',3) their velocities
     migration: tuple[Vec, Vec] | None  # own Migration terms and the velocities they were computed at
 
     @staticmethod
-    def of(obs: SwarmObservation, before: LastStep | None) -> LastStep:
+    def of(obs: SwarmObservation) -> LastStep:
         own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
         mig = None if obs.migration is None else (obs.migration.copy(), obs.velocity.copy())
-        return LastStep(obs.position.copy(), None if before is None else before.position, own.copy(),
-                        obs.nbr_rel.copy(), mig)
+        return LastStep(obs.position.copy(), own.copy(), obs.nbr_ids.copy(), obs.nbr_rel.copy(),
+                        obs.nbr_vel.copy(), mig)
 
 
 @dataclass
@@ -132,7 +133,7 @@ class SwarmMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: Vec | None = None  # (N,) m, the altitudes level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where each Passive agent read the escape (AlarmParams)
-    last: LastStep | None = None  # what the change test's prediction keeps (ChangeParams.predict)
+    history: tuple[LastStep, ...] = ()  # the change test's prediction's last steps, the latest last
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -260,15 +261,16 @@ def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: Sw
         prev = prev.reshape(-1)[src]
     if change.predict is None:
         return change_step(prev, found, obs.nbr_vel - own[:, None, :], dt, change)
-    last = mem.last
-    if last is None:  # the first step: the states of now stand in for those decided on
+    hist = mem.history
+    if not hist:  # the first step: the states of now stand in for those decided on
         sight = Sight(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, np.zeros_like(obs.position), own)
         mig = mig_v = None
-    else:  # the neighbours' states are a step old, and so were the states they decided on
-        before = last.position if last.position_before is None else last.position_before
-        sight = Sight(mem.prev_ids, last.rel + (last.position - obs.position)[:, None, :], mem.prev_vel,
-                      before - obs.position, last.own_vel)
-        mig, mig_v = last.migration if last.migration is not None else (None, None)
+    else:  # the neighbours' states are `latency` steps old, and so were those they decided on
+        lag = change.predict.latency
+        seen, sent = hist[max(len(hist) - lag, 0)], hist[max(len(hist) - 2 * lag, 0)]
+        sight = Sight(seen.ids, seen.rel + (seen.position - obs.position)[:, None, :], seen.vel,
+                      sent.position - obs.position, seen.own_vel)
+        mig, mig_v = seen.migration if seen.migration is not None else (None, None)
     force, view = predicted_forces(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, sight, params, mig,
                                    obs.migration_gain, mig_v)
     return predicted_step(prev, found, obs.nbr_vel, force, view, dt, change)
@@ -372,15 +374,15 @@ class SwarmController:
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
                                   t_prev=mem.t_prev, change=change, predator_track=mem.predator_track,
-                                  z_ref=mem.z_ref, alarm=alarm, last=self._last_step(obs, mem))
+                                  z_ref=mem.z_ref, alarm=alarm, history=self._history(obs, mem))
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
-    def _last_step(self, obs: SwarmObservation, mem: SwarmMemory) -> LastStep | None:
-        """What the change test's prediction keeps of this step (None without it)."""
+    def _history(self, obs: SwarmObservation, mem: SwarmMemory) -> tuple[LastStep, ...]:
+        """The steps the change test's prediction keeps, this one added (none without it)."""
         esc = self.params.escape
         if esc is None or esc.change is None or esc.change.predict is None:
-            return None
-        return LastStep.of(obs, mem.last)
+            return ()
+        return (*mem.history, LastStep.of(obs))[-2 * esc.change.predict.latency:]
 
     def near(self, obs: SwarmObservation) -> Mask:
         """The neighbours that count ``(N,K)``: within r_B (section 2.1), with
@@ -489,7 +491,7 @@ class SwarmController:
                 self.memory.change = _change_update(obs, self.memory, t, self.params)
             self.memory.prev_ids = obs.nbr_ids.copy()
             self.memory.prev_vel = obs.nbr_vel.copy()
-            self.memory.last = self._last_step(obs, self.memory)
+            self.memory.history = self._history(obs, self.memory)
         mode = self.memory.mode
         alarm = self.memory.alarm
         inferred = None

@@ -21,6 +21,11 @@ class ChannelParams:
         if not (self.latency >= 0 and 0 <= self.loss <= 1 and self.range > 0):
             raise ValueError("channel needs latency >= 0, 0 <= loss <= 1 and range > 0")
 
+    def lag_steps(self, control_period: float) -> int:
+        """Latency in whole control periods (a message sent at one step is used at the next,
+        at the earliest)."""
+        return max(1, int(np.ceil(self.latency / control_period - 1e-9)))
+
 
 @dataclass
 class Channel:
@@ -42,6 +47,5 @@ class Channel:
         return ok
 
     def lag_steps(self, control_period: float) -> int:
-        """Latency in whole control periods (a message sent at one step is used at the next,
-        at the earliest)."""
-        return max(1, int(np.ceil(self.params.latency / control_period - 1e-9)))
+        """``ChannelParams.lag_steps``."""
+        return self.params.lag_steps(control_period)

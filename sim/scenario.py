@@ -265,15 +265,17 @@ class SimScenario:
         return np.column_stack([x, y, z]) * sw.spacing + sw.centre
 
 
-def _with_tracker(params: SwarmParams, spec: SimScenarioSpec) -> SwarmParams:
+def _with_tracker(params: SwarmParams, spec: SimScenarioSpec, channel: ChannelParams) -> SwarmParams:
     """The change test's prediction (``ChangeParams.predict``) with the tracker the scenario's
-    MAVs fly: their limits and the physics rate, whatever the parameters said."""
+    MAVs fly (their limits and the physics rate) and the latency of their states, whatever the
+    parameters said."""
     esc = params.escape
     if esc is None or esc.change is None or esc.change.predict is None:
         return params
     lim = spec.swarm.limits
     tracker = ResponseParams(v_max=lim.v_max, a_max=lim.a_max, j_max=lim.j_max, lag=lim.lag, k_p=lim.k_p,
-                             k_d=lim.k_d, rate=spec.rates.physics)
+                             k_d=lim.k_d, rate=spec.rates.physics,
+                             latency=channel.lag_steps(1.0 / spec.rates.control))
     return replace(params, escape=replace(esc, change=replace(esc.change, predict=tracker)))
 
 
@@ -297,10 +299,10 @@ def parse(data: Any, source: Path | None = None) -> SimScenario:
                 params_path = source.parent / params_path
             base = load_swarm_params(params_path)
         params = SwarmParams.from_dict(spec.params_override, base=base) if spec.params_override else base
-        params = _with_tracker(params, spec)
         bursts = tuple((b.start, b.end) for b in spec.faults.loss_bursts)
         channel = ChannelParams(latency=spec.comm.latency, loss=spec.comm.loss, range=spec.comm.range,
                                 bursts=bursts)
+        params = _with_tracker(params, spec, channel)
     except ValidationError as exc:
         raise ValueError(f"{label}: {format_error(exc)}") from None
     except ValueError as exc:

@@ -59,7 +59,8 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
             alarm.update(passive_trigger="change", change={})
         params = SwarmParams.from_dict({"escape": alarm}, base=params)
     if slide == "predict":  # beyond the thesis: the change test on the residual of a Boids prediction
-        predict = {"passive_trigger": "change", "change": {"predict": {}, "drift": 0.2, "threshold": 0.01}}
+        predict = {"passive_trigger": "change",  # states one or two steps late
+                   "change": {"predict": {"latency": 1 + seed % 2}, "drift": 0.2, "threshold": 0.01}}
         params = SwarmParams.from_dict({"escape": predict}, base=params)
     if slide == "commit":  # beyond the thesis: the lateral escape keeps the side it has taken
         params = SwarmParams.from_dict({"escape": {"lateral": {"commit_margin": 1.0}}}, base=params)

@@ -108,3 +108,18 @@ def test_states_sharing_reaches_as_far_as_the_scenario_says():
         sim = Simulation(parse(data), seed=0)
         obs = sim.sensing.perceive(sim.state, 0.0)
         assert bool((obs.nbr_ids >= 0).any()) is seen
+
+
+@pytest.mark.slow
+def test_the_prediction_takes_the_latency_of_states_sharing():
+    """States two control steps late (0.15 s): the neighbours decided on states as old again,
+    and the prediction pairs them so: no escape read on the route, Table 5.4 read in 0.4 s."""
+    route = with_escape("six-states-route-nocomm", yaml.safe_load(
+        (BUILTIN_DIR / "six-states-route-nocomm.yaml").read_text())["params_override"]["escape"],
+        comm={"latency": 0.15}, duration=30.0)
+    assert route.params.escape.change.predict.latency == 2
+    assert compute(Simulation(route, seed=109).run())["false_escapes"] == 0
+    data = yaml.safe_load((BUILTIN_DIR / "six-states-one-nocomm.yaml").read_text())
+    data.update(comm={"latency": 0.15}, duration=20.0)
+    m = compute(Simulation(parse(data), seed=109).run())
+    assert m["t_r"] is not None and m["t_r"] <= 0.5 and m["false_escapes"] == 0
