@@ -11,7 +11,7 @@ O(B K^2) per step for B agents that see K neighbours each.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,8 +84,8 @@ def change_step(prev: ChangeState, known: NDArray[np.bool_], u: Vec, dt: float,
     Returns the new state; ``state.g > params.threshold`` is the evidence.
     """
     if dt <= 0.0:  # the first step, or two at one instant: nothing to difference
-        return replace(ChangeState.fresh(u), a=np.where(known[..., None], prev.a, 0.0),
-                       g=np.where(known, prev.g, 0.0), age=np.where(known, prev.age, 1))
+        return ChangeState(u.copy(), np.where(known[..., None], prev.a, 0.0), np.where(known, prev.g, 0.0),
+                           np.where(known, prev.age, 1))
     if params.smoothing > 0.0:  # exponential smoothing of noisy relative velocities
         u = np.where(known[..., None], prev.u + min(dt / params.smoothing, 1.0) * (u - prev.u), u)
     a = (u - prev.u) / dt  # relative acceleration over the last step
@@ -96,7 +96,28 @@ def change_step(prev: ChangeState, known: NDArray[np.bool_], u: Vec, dt: float,
     a_mean = np.where(has_mean[..., None], prev.a + w * (a - prev.a), a)
     a_mean = np.where(known[..., None], a_mean, 0.0)
     age = np.where(known, prev.age + 1, 1)
-    return replace(ChangeState.fresh(u), a=a_mean, g=g, age=age)
+    return ChangeState(u.copy(), a_mean, g, age)
+
+
+@dataclass(frozen=True, eq=False)
+class Seen:
+    """What the prediction (``ChangeParams.predict``) keeps of one step of a batch of ``B``
+    agents: their positions ``(B,3)`` and velocities as their neighbours received them, the
+    neighbours ``ids`` ``(B,K)`` (-1: none) with their positions ``rel`` ``(B,K,3)`` relative to
+    the agents and velocities ``vel``, and with a route the agents' Migration terms and the
+    velocities they were computed at (``(B,3)`` each)."""
+
+    position: Vec
+    own_vel: Vec
+    ids: NDArray[np.int64]
+    rel: Vec
+    vel: Vec
+    migration: tuple[Vec, Vec] | None = None
+
+
+def remember(history: tuple[Seen, ...], now: Seen, params: ChangeParams) -> tuple[Seen, ...]:
+    """The steps the prediction keeps, ``now`` added: 2 x latency of them, the latest last."""
+    return (*history, now)[-2 * params.predict.latency:]
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,9 +135,24 @@ class Sight:
     own_vel: Vec
 
 
+def sight_of(history: tuple[Seen, ...], now: Seen,
+             params: ChangeParams) -> tuple[Sight, tuple[Vec, Vec] | None]:
+    """The states the neighbours seen ``now`` decided on, from the steps kept (``remember``),
+    and the agents' Migration terms of the step they decided at. States arrive ``latency``
+    steps late, and so did those the neighbours decided on: the agents' sight of that many
+    steps before, their own positions as sent twice that many steps before. On the first
+    step the states of now stand in."""
+    if not history:
+        return Sight(now.ids, now.rel, now.vel, np.zeros_like(now.position), now.own_vel), None
+    lag = params.predict.latency
+    seen, sent = history[max(len(history) - lag, 0)], history[max(len(history) - 2 * lag, 0)]
+    return Sight(seen.ids, seen.rel + (seen.position - now.position)[:, None, :], seen.vel,
+                 sent.position - now.position, seen.own_vel), seen.migration
+
+
 def predicted_forces(ids: NDArray[np.int64], rel: Vec, vel: Vec, sight: Sight, params: SwarmParams,
-                     migration: Vec | None = None, migration_gain: float = 0.0,
-                     migration_velocity: Vec | None = None) -> tuple[Vec, NDArray[np.int64]]:
+                     migration: tuple[Vec, Vec] | None = None, migration_gain: float = 0.0
+                     ) -> tuple[Vec, NDArray[np.int64]]:
     """The Normal-mode Total force ``(B,K,3)`` that each neighbour of a batch of ``B`` agents
     flies by what the agent sees (``ChangeParams.predict``), and a signature ``(B,K)`` of the
     others it counts among each neighbour's neighbours (the agent, always in sight, aside).
@@ -126,9 +162,9 @@ def predicted_forces(ids: NDArray[np.int64], rel: Vec, vel: Vec, sight: Sight, p
     Neighbour j's own neighbours are the others of ``sight`` and the agent, within r_B of j
     (the k nearest with ``params.neighbourhood``); its terms are Cohesion (2.3), Separation
     (2.10), Alignment (2.16) with the Normal mode's gains, the braking term where ``params``
-    has one, and with a route (``migration`` ``(B,3)``: the agent's own Migration term of the
-    last step, computed at ``migration_velocity``) the neighbour's,
-    ``migration + migration_gain (v_agent - v_j)``. Obstacles are not in it: the agent does
+    has one, and with a route (``migration``: the agent's own Migration term ``(B,3)`` of the
+    step the neighbours decided at and the velocity ``v_agent`` it was computed at) the
+    neighbour's, ``F_M + migration_gain (v_agent - v_j)``. Obstacles are not in it: the agent does
     not see the neighbour's."""
     b, k, _ = rel.shape
     m = sight.ids.shape[1]
@@ -154,8 +190,8 @@ def predicted_forces(ids: NDArray[np.int64], rel: Vec, vel: Vec, sight: Sight, p
         total = total + forces.braking_batch(dist, unit, near, rel_vel, params.braking)
     total = total.reshape(b, k, 3)
     if migration is not None:
-        v_agent = sight.own_vel if migration_velocity is None else migration_velocity
-        total = total + migration[:, None, :] + migration_gain * (v_agent[:, None, :] - vel)
+        f_m, v_agent = migration
+        total = total + f_m[:, None, :] + migration_gain * (v_agent[:, None, :] - vel)
     # The set as one number: the sum of (id + 1)^2 over the others counted.
     other_ids = np.broadcast_to(sight.ids[:, None, :] + 1, (b, k, m)).reshape(b * k, m)
     view = np.where(near[:, :m], other_ids * other_ids, 0).sum(axis=1).reshape(b, k)

@@ -19,7 +19,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from controller import evasion, forces
-from controller.change import ChangeState, Sight, change_step, predicted_forces, predicted_step
+from controller.change import (
+    ChangeState,
+    Seen,
+    change_step,
+    predicted_forces,
+    predicted_step,
+    remember,
+    sight_of,
+)
 from controller.obstacles import nearest_per_cluster
 from controller.params import PassiveTrigger, SwarmParams
 
@@ -111,15 +119,6 @@ class Message:
         object.__setattr__(self, "predators", forces.as_points(self.predators, "Message.predators"))
 
 
-@dataclass(frozen=True, eq=False)
-class LastSight:
-    """What the change test's prediction (``ChangeParams.predict``) keeps of a step."""
-
-    position: Vec  # (3,) m, own position
-    own_vel: Vec  # (3,) m/s, own velocity as the neighbours received it
-    neighbours: Neighbours  # as seen then
-
-
 @dataclass(frozen=True)
 class EscapeMemory:
     """What an agent remembers between control steps."""
@@ -135,7 +134,7 @@ class EscapeMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: float | None = None  # m, the altitude level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where the agent read the escape, while Passive (AlarmParams)
-    history: tuple[LastSight, ...] = ()  # the change test's prediction's last steps, the latest last
+    history: tuple[Seen, ...] = ()  # the change test's prediction's last steps (change.remember)
 
 
 @dataclass(frozen=True)
@@ -193,6 +192,13 @@ def velocity_variance(v_now: ArrayLike, v_prev: ArrayLike) -> Vec:
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)  # (4.8)
 
 
+def _seen(obs: Observation, own_velocity: Vec) -> Seen:
+    """What the change test's prediction keeps of an observation (``change.Seen``, one row)."""
+    nb = obs.neighbours
+    return Seen(obs.own.position.copy()[None], np.array(own_velocity, float)[None], nb.ids[None],
+                nb.rel_pos[None], nb.velocity[None])
+
+
 def _change_memory(memory: EscapeMemory, obs: Observation, own_velocity: Vec, t: float,
                    params: SwarmParams) -> dict[int, ChangeState]:
     """One step of the change test (controller.change) for each neighbour seen now."""
@@ -208,17 +214,8 @@ def _change_memory(memory: EscapeMemory, obs: Observation, own_velocity: Vec, t:
     dt = 0.0 if memory.t_previous is None else t - memory.t_previous
     if change.predict is None:
         new = change_step(prev, known, nb.velocity - own_velocity, dt, change)
-    else:  # as SwarmController: the states the neighbours decided on are those of the last step
-        hist = memory.history
-        pos = obs.own.position
-        if not hist:
-            sight = Sight(nb.ids[None], nb.rel_pos[None], nb.velocity[None], np.zeros((1, 3)),
-                          own_velocity[None])
-        else:
-            lag = change.predict.latency
-            seen, sent = hist[max(len(hist) - lag, 0)], hist[max(len(hist) - 2 * lag, 0)]
-            sight = Sight(seen.neighbours.ids[None], (seen.neighbours.rel_pos + (seen.position - pos))[None],
-                          seen.neighbours.velocity[None], (sent.position - pos)[None], seen.own_vel[None])
+    else:
+        sight, _ = sight_of(memory.history, _seen(obs, own_velocity), change)
         force, view = predicted_forces(nb.ids[None], nb.rel_pos[None], nb.velocity[None], sight, params)
         new = predicted_step(prev, known, nb.velocity, force[0], view[0], dt, change)
     return {i: new[k] for k, i in enumerate(ids)}
@@ -277,10 +274,9 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     prev_vel = {int(i): v.copy() for i, v in zip(obs.neighbours.ids, obs.neighbours.velocity)}
     own_ref = obs.own.velocity if obs.velocity_ref is None else obs.velocity_ref
     change = _change_memory(memory, obs, own_ref, t, params) if esc.change is not None else {}
-    history: tuple[LastSight, ...] = ()
+    history: tuple[Seen, ...] = ()
     if esc.change is not None and esc.change.predict is not None:
-        now = LastSight(own_pos.copy(), np.asarray(own_ref, float).copy(), obs.neighbours)
-        history = (*memory.history, now)[-2 * esc.change.predict.latency:]
+        history = remember(memory.history, _seen(obs, own_ref), esc.change)
     base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
                    active_by_message=False, last_predators=last_predators, change=change, t_previous=t,
                    alarm=None, history=history)

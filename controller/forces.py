@@ -238,13 +238,16 @@ def weighted_sum(weights: Vec, values: Vec) -> Vec:
 
 
 def boids_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], nbr_vel: Vec, coh: CohesionParams,
-                sep: SeparationParams, k_a: float, mean_separation: bool = False) -> tuple[Vec, Vec, Vec]:
+                sep: SeparationParams, k_a: float, mean_separation: bool = False,
+                inv_count: Vec | None = None) -> tuple[Vec, Vec, Vec]:
     """Cohesion (2.3), Separation (2.10) and Alignment (2.16) ``(B,3)`` of a batch of agents
     from their neighbours ``(B,K)`` at distances ``dist`` along ``unit`` ``(B,K,3)`` with
     velocities ``nbr_vel``, those in ``near`` counting; ``coh`` and ``sep`` scalars or ``(B,1)``
-    arrays per agent; ``mean_separation`` as ``separation(mean=True)``."""
-    count = near.sum(axis=1)
-    inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
+    arrays per agent; ``mean_separation`` as ``separation(mean=True)``; ``inv_count`` ``(B,1)``
+    one over the number that count (0 for none), where the caller has it."""
+    if inv_count is None:
+        count = near.sum(axis=1)
+        inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
     # Per-neighbour gains times the mask, then one weighted sum over neighbours each.
     w_c = np.where(near, cohesion_gain(dist, coh), 0.0)
     w_s = np.where(near, separation_gain(dist, sep), 0.0)

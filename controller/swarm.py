@@ -18,7 +18,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import evasion, forces
-from controller.change import ChangeState, Sight, change_step, predicted_forces, predicted_step
+from controller.change import (
+    ChangeState,
+    Seen,
+    change_step,
+    predicted_forces,
+    predicted_step,
+    remember,
+    sight_of,
+)
 from controller.escape import MAX_REPORTED, EscapeMode
 from controller.params import PassiveTrigger, SwarmParams
 
@@ -98,25 +106,6 @@ class SwarmObservation:
         return forces.unit_vectors(self.nbr_vel)
 
 
-@dataclass(frozen=True, eq=False)
-class LastStep:
-    """What the change test's prediction (``ChangeParams.predict``) keeps of a step."""
-
-    position: Vec  # (N,3) own positions
-    own_vel: Vec  # (N,3) own velocities as the neighbours received them (velocity_ref)
-    ids: NDArray[np.int64]  # (N,K') the neighbours seen
-    rel: Vec  # (N,K',3) their positions relative to the agent
-    vel: Vec  # (N,K',3) their velocities
-    migration: tuple[Vec, Vec] | None  # own Migration terms and the velocities they were computed at
-
-    @staticmethod
-    def of(obs: SwarmObservation) -> LastStep:
-        own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
-        mig = None if obs.migration is None else (obs.migration.copy(), obs.velocity.copy())
-        return LastStep(obs.position.copy(), own.copy(), obs.nbr_ids.copy(), obs.nbr_rel.copy(),
-                        obs.nbr_vel.copy(), mig)
-
-
 @dataclass
 class SwarmMemory:
     """Per-agent memory between control steps (arrays over the N agents)."""
@@ -133,7 +122,7 @@ class SwarmMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: Vec | None = None  # (N,) m, the altitudes level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where each Passive agent read the escape (AlarmParams)
-    history: tuple[LastStep, ...] = ()  # the change test's prediction's last steps, the latest last
+    history: tuple[Seen, ...] = ()  # the change test's prediction's last steps (change.remember)
 
     @staticmethod
     def initial(n: int) -> SwarmMemory:
@@ -247,6 +236,14 @@ def _velocity_evidence(obs: SwarmObservation, mem: SwarmMemory, near: Mask, delt
     return evidence
 
 
+def _seen(obs: SwarmObservation) -> Seen:
+    """What the change test's prediction keeps of an observation (``change.Seen``), copied."""
+    own = obs.velocity if obs.velocity_ref is None else obs.velocity_ref
+    mig = None if obs.migration is None else (obs.migration.copy(), obs.velocity.copy())
+    return Seen(obs.position.copy(), own.copy(), obs.nbr_ids.copy(), obs.nbr_rel.copy(), obs.nbr_vel.copy(),
+                mig)
+
+
 def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: SwarmParams) -> ChangeState:
     """The change test (controller.change) of every agent's neighbours, aligned with ``obs.nbr_ids``."""
     change = params.escape.change
@@ -261,18 +258,9 @@ def _change_update(obs: SwarmObservation, mem: SwarmMemory, t: float, params: Sw
         prev = prev.reshape(-1)[src]
     if change.predict is None:
         return change_step(prev, found, obs.nbr_vel - own[:, None, :], dt, change)
-    hist = mem.history
-    if not hist:  # the first step: the states of now stand in for those decided on
-        sight = Sight(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, np.zeros_like(obs.position), own)
-        mig = mig_v = None
-    else:  # the neighbours' states are `latency` steps old, and so were those they decided on
-        lag = change.predict.latency
-        seen, sent = hist[max(len(hist) - lag, 0)], hist[max(len(hist) - 2 * lag, 0)]
-        sight = Sight(seen.ids, seen.rel + (seen.position - obs.position)[:, None, :], seen.vel,
-                      sent.position - obs.position, seen.own_vel)
-        mig, mig_v = seen.migration if seen.migration is not None else (None, None)
-    force, view = predicted_forces(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, sight, params, mig,
-                                   obs.migration_gain, mig_v)
+    sight, migration = sight_of(mem.history, _seen(obs), change)
+    force, view = predicted_forces(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, sight, params, migration,
+                                   obs.migration_gain)
     return predicted_step(prev, found, obs.nbr_vel, force, view, dt, change)
 
 
@@ -377,12 +365,12 @@ class SwarmController:
                                   z_ref=mem.z_ref, alarm=alarm, history=self._history(obs, mem))
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
-    def _history(self, obs: SwarmObservation, mem: SwarmMemory) -> tuple[LastStep, ...]:
+    def _history(self, obs: SwarmObservation, mem: SwarmMemory) -> tuple[Seen, ...]:
         """The steps the change test's prediction keeps, this one added (none without it)."""
         esc = self.params.escape
         if esc is None or esc.change is None or esc.change.predict is None:
             return ()
-        return (*mem.history, LastStep.of(obs))[-2 * esc.change.predict.latency:]
+        return remember(mem.history, _seen(obs), esc.change)
 
     def near(self, obs: SwarmObservation) -> Mask:
         """The neighbours that count ``(N,K)``: within r_B (section 2.1), with
@@ -415,7 +403,8 @@ class SwarmController:
         count = near.sum(axis=1)
         inv_count = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
         mean_sep = p.neighbourhood is not None and p.neighbourhood.mean_separation
-        f_c, f_s, f_a = forces.boids_batch(dist, unit, near, obs.nbr_vel, coh, sep, p.alignment_k_a, mean_sep)
+        f_c, f_s, f_a = forces.boids_batch(dist, unit, near, obs.nbr_vel, coh, sep, p.alignment_k_a, mean_sep,
+                                           inv_count)
         f_e = np.zeros((n, 3))
         group = None  # the neighbours' mean offset: the side of the lateral escape and of the alarm
         if p.escape is not None and (p.escape.lateral is not None or inferred is not None):

@@ -205,8 +205,8 @@ def test_the_prediction_is_the_normal_mode_force_the_neighbour_flies(extra):
     terms = SwarmController(6, params).forces(obs, np.zeros(6, np.int8), Padded.empty(6))
     total = sum(terms.values())
     sight = Sight(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, np.zeros((6, 3)), obs.velocity)
-    force, _ = predicted_forces(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, sight, params, migration, gain,
-                                obs.velocity)
+    force, _ = predicted_forces(obs.nbr_ids, obs.nbr_rel, obs.nbr_vel, sight, params,
+                                None if migration is None else (migration, obs.velocity), gain)
     for i in range(6):
         np.testing.assert_allclose(force[i], total[obs.nbr_ids[i]], atol=1e-12)
 
