@@ -1,15 +1,21 @@
-"""Predator detector on held-out data: COCO AP, range error by distance, speed.
+"""Predator detector on data its training did not draw from: AP by box size, recall, false
+detections per empty frame, range error by distance, speed.
 
-Renders (once, cached under ``--data``) the ``test`` split (drone models and
-backgrounds of the training families, other seeds: nothing shared with training)
-and the ``heldout`` split (a drone family, octo, and a background family,
-mountains, never seen in training), then evaluates the weights (default: the
-bundled ones) on both: COCO AP by pycocotools (AP, AP50, AP75, AP for small boxes,
-area < 32^2 px), recall at IoU 0.5 and the relative error of the bounding-sphere
-range (3.6)-(3.8) by distance bin. Speed: 752x480 frames one at a time on
-``--threads`` cores, PyTorch and onnxruntime on the exported model.
+Renders (once, cached under ``--data``) three splits with pyrender: ``test`` (drone models
+and backgrounds of the training families, other seeds), ``heldout`` (a drone family, octo,
+and a background family, mountains, never in training) and ``unseen`` (the generalisation
+test: its own drones, ducted quads in safety colours, over coast and mountain backgrounds,
+a quarter of the frames empty; no part of its generator is in the training data, rendered
+frames or domain-randomised composites). Evaluates the weights (default: the bundled ones)
+on each: COCO AP by pycocotools, AP50 by box size (< 16, 16-32, 32-96, > 96 px, and >= 16
+px: the predator within about 25 m), and at the weights' operating threshold (the one
+``detect`` writes at) recall at IoU 0.5 and false detections per empty frame; the relative
+error of the bounding-sphere range (3.6)-(3.8) by distance bin. ``--baseline WEIGHTS``
+evaluates other weights on the same frames beside them (e.g. weights trained on the
+rendered frames alone). Speed: 752x480 frames one at a time on ``--threads`` cores, PyTorch
+and onnxruntime on the exported model.
 
-Run: ``python benchmarks/bench_detector.py [--quick] [--out FILE]``
+Run: ``python benchmarks/bench_detector.py [--quick] [--baseline WEIGHTS] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -94,16 +100,23 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="300 test and 150 held-out frames")
     ap.add_argument("--weights", default=None, help="weights (.pt); default the bundled ones")
+    ap.add_argument("--baseline", default=None, help="other weights (.pt) evaluated on the same frames")
+    ap.add_argument("--baseline-label", default=None, help="what the baseline weights are, for the report")
     ap.add_argument("--data", type=Path, default=Path("benchmarks/data/detector"), help="dataset cache")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_detector.json"))
     args = ap.parse_args(argv)
-    n_test, n_held = (300, 150) if args.quick else (1000, 500)
+    counts = {"test": 300, "heldout": 150, "unseen": 200} if args.quick else \
+        {"test": 1000, "heldout": 500, "unseen": 600}
     model, meta = load_weights(args.weights)
-    results = {}
+    results, baseline = {}, {}
     det = Detector(args.weights, threads=args.threads)
-    for name, count in (("test", n_test), ("heldout", n_held)):
-        results[name] = evaluate(det, split(args.data, name, count), progress=True)
+    base = Detector(args.baseline, threads=args.threads) if args.baseline else None
+    for name, count in counts.items():
+        folder = split(args.data, name, count)
+        results[name] = evaluate(det, folder, progress=True)
+        if base is not None:
+            baseline[name] = evaluate(base, folder, progress=True)
     frames = np.stack([PredatorFrameRenderer().render(99, i).image for i in range(8)])
     with tempfile.TemporaryDirectory() as tmp:
         onnx_path = export_onnx(model, Path(tmp) / "detector.onnx")
@@ -119,18 +132,26 @@ def main(argv: list[str] | None = None) -> int:
         "frames_per_s_752x480": fps,
         "threads": args.threads,
         "onnx_max_abs_diff": diff,
+        "operating_threshold": det.threshold,
         **results,
+        "baseline": ({"weights": str(args.baseline), "label": args.baseline_label or Path(args.baseline).name,
+                      "operating_threshold": base.threshold, "training": base.meta.get("train_config"),
+                      **baseline} if base is not None else None),
         "quick": args.quick,
     }
     write_result(args.out, result)
     plot(results, args.out.with_suffix(".png"))
-    for name, res in results.items():
-        c = res["coco"]
-        print(
-            f"{name}: AP {c['AP']:.3f} AP50 {c['AP50']:.3f} AP_small {c['AP_small']:.3f}; median range error "
-            f"<= 20 m {100 * res['median_rel_range_error_upto_20m']:.1f} % (bounding radius), "
-            f"{100 * res['median_rel_range_error_upto_20m_apparent_radius']:.1f} % (apparent radius)"
-        )
+    for label, table in (("", results), ("baseline ", baseline)):
+        for name, res in table.items():
+            c, o = res["coco"], res["operating"]
+            print(
+                f"{label}{name}: AP50 {c['AP50']:.3f}, >= 16 px {c['AP50_>=16']:.3f}; "
+                f"at {o['threshold']:.2f}: "
+                f"recall >= 16 px {o['recall_iou50_16px']:.3f}, false per empty frame "
+                f"{o['false_per_empty_frame']:.3f}; median range error <= 20 m "
+                f"{100 * res['median_rel_range_error_upto_20m']:.1f} % (bounding radius), "
+                f"{100 * res['median_rel_range_error_upto_20m_apparent_radius']:.1f} % (apparent radius)"
+            )
     print(f"frames/s: PyTorch {fps['pytorch']:.1f}, onnxruntime {fps['onnxruntime']:.1f}")
     return 0
 

@@ -196,11 +196,31 @@ def headline(out: Path) -> list[str]:
                                  worst == 0, "bench_escape"))
     det = _load(out, "bench_detector")
     if det:
-        rows.append(_row("detector AP50, test split", ">= 0.95", f"{det['test']['coco']['AP50']:.3f}",
-                         det["test"]["coco"]["AP50"] >= 0.95, "bench_detector"))
-        rows.append(_row("detector AP50, held-out families (all box sizes)", ">= 0.9 (boxes >= 16 px)",
-                         f"{det['heldout']['coco']['AP50']:.3f}", det["heldout"]["coco"]["AP50"] >= 0.9,
+        splits = [k for k in ("test", "heldout", "unseen") if k in det]
+        held = [k for k in splits if k != "test"]
+        worst16 = min(held, key=lambda k: det[k]["coco"].get("AP50_>=16", -1.0))
+        rows.append(_row("detector AP50, boxes >= 16 px, data whose generator training never drew from",
+                         ">= 0.9", f"{det[worst16]['coco'].get('AP50_>=16', float('nan')):.3f} ({worst16})",
+                         det[worst16]["coco"].get("AP50_>=16", -1.0) >= 0.9, "bench_detector"))
+        if "unseen" in det:
+            o = det["unseen"]["operating"]
+            rows.append(_row("detector recall at IoU 0.5, boxes >= 16 px, never-seen family (unseen)",
+                             ">= 0.9",
+                             f"{o['recall_iou50_16px']:.3f} at score {o['threshold']:.2f}",
+                             o["recall_iou50_16px"] >= 0.9, "bench_detector"))
+        worst = min(splits, key=lambda k: det[k]["coco"]["AP50"])
+        rows.append(_row("detector AP50, all box sizes", ">= 0.8",
+                         f"{det[worst]['coco']['AP50']:.3f} ({worst})", det[worst]["coco"]["AP50"] >= 0.8,
                          "bench_detector"))
+        if all("operating" in det[k] for k in splits):
+            fp = max(splits, key=lambda k: det[k]["operating"]["false_per_empty_frame"])
+            rate = det[fp]["operating"]["false_per_empty_frame"]
+            rows.append(_row("detector false detections per empty frame, at the operating threshold",
+                             "<= 0.05", f"{rate:.3f} ({fp})", rate <= 0.05, "bench_detector"))
+        err = max(splits, key=lambda k: det[k]["median_rel_range_error_upto_20m"])
+        rows.append(_row("detector median range error to 20 m (bounding radius, (3.6)-(3.8))", "<= 10 %",
+                         f"{_f(det[err]['median_rel_range_error_upto_20m'], pct=True)} ({err})",
+                         det[err]["median_rel_range_error_upto_20m"] <= 0.10, "bench_detector"))
         fps = det["frames_per_s_752x480"]
         rows.append(_row("detector frames/s, 752x480, 2 threads", ">= 50",
                          f"{fps['onnxruntime']:.0f} (onnxruntime), {fps['pytorch']:.0f} (PyTorch)",
@@ -617,24 +637,39 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         lines += [
             "## Predator detector",
             "",
-            f"`bench_detector.py`: {det['parameters']:,} parameters, trained from scratch on this machine's "
-            f"CPUs in {det['training'].get('train_seconds', 0) / 60:.0f} min. 'test': new seeds of the "
-            "training families; 'heldout': a drone family (octo) and a background family (mountains) "
-            "never seen in training. COCO AP by pycocotools; small = area < 32^2 px.",
+            f"`bench_detector.py`: the bundled weights, {det['parameters']:,} parameters, trained on "
+            f"rendered frames on this machine's CPUs in {det['training'].get('train_seconds', 0) / 60:.0f} "
+            "min. 'test': new seeds of the rendered training families; "
+            "'heldout': a drone family (octo) and a background family (mountains) never in training; "
+            "'unseen': the generalisation test, its own drones (ducted quads), coast and mountain "
+            "backgrounds, a quarter of the frames empty, no part of its generator in the training data. "
+            "COCO AP by pycocotools; AP50 by box size (the square root of its area, px); recall and "
+            f"false detections at the operating threshold `detect` writes at "
+            f"({det.get('operating_threshold', 0.3):.2f}).",
             "",
-            "| split | frames | AP | AP50 | AP75 | AP small | recall IoU 0.5 | median range error <= 20 m, "
-            "bounding radius (thesis) | same, apparent radius |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| weights | split | frames | AP | AP50 | AP50 < 16 px | 16-32 | 32-96 | > 96 | >= 16 px | "
+            "recall IoU 0.5, >= 16 px | false per empty frame | median range error <= 20 m, bounding "
+            "radius (thesis) | same, apparent radius |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for split in ("test", "heldout"):
-            s = det[split]
-            c = s["coco"]
-            lines.append(
-                f"| {split} | {s['frames']} | {c['AP']:.3f} | {c['AP50']:.3f} | {c['AP75']:.3f} | "
-                f"{c['AP_small']:.3f} | {_f(s['recall_iou50'], pct=True)} | "
-                f"{_f(s['median_rel_range_error_upto_20m'], pct=True)} | "
-                f"{_f(s['median_rel_range_error_upto_20m_apparent_radius'], pct=True)} |"
-            )
+        tables = [("bundled", det)]
+        if det.get("baseline"):
+            base = det["baseline"]
+            tables.append((base.get("label") or Path(base["weights"]).name, base))
+        for label, table in tables:
+            for split in ("test", "heldout", "unseen"):
+                if split not in table:
+                    continue
+                s = table[split]
+                c, o = s["coco"], s.get("operating", {})
+                bins = ("<16", "16-32", "32-96", ">96", ">=16")
+                sizes = " | ".join(_f(c.get(f"AP50_{b}"), 3) for b in bins)
+                lines.append(
+                    f"| {label} | {split} | {s['frames']} | {c['AP']:.3f} | {c['AP50']:.3f} | {sizes} | "
+                    f"{_f(o.get('recall_iou50_16px'), 3)} | {_f(o.get('false_per_empty_frame'), 3)} | "
+                    f"{_f(s['median_rel_range_error_upto_20m'], pct=True)} | "
+                    f"{_f(s['median_rel_range_error_upto_20m_apparent_radius'], pct=True)} |"
+                )
         lines += [
             "",
             "Range error of the bounding-sphere localisation (3.6)-(3.8) by distance (test split; "

@@ -11,7 +11,8 @@ from pathlib import Path
 def _detector_train(args: argparse.Namespace) -> int:
     from detector.train import TrainConfig, train
 
-    cfg = TrainConfig(iterations=args.iterations, batch=args.batch, seed=args.seed, threads=args.threads)
+    cfg = TrainConfig(iterations=args.iterations, batch=args.batch, seed=args.seed, threads=args.threads,
+                      lr=args.lr)
     path = train(args.data, args.out, cfg, progress=not args.quiet, resume=not args.restart, init=args.init)
     print(f"wrote {path}")
     return 0
@@ -91,7 +92,8 @@ def add_commands(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     p.add_argument("--camera", required=True, help="camera calibration (ROS/OpenCV YAML or OCamCalib txt)")
     p.add_argument("--radius", type=float, default=0.5, help="bounding-sphere radius of the predator, m")
     p.add_argument("--weights", default=None, help="weights (.pt) or exported model (.onnx); default bundled")
-    p.add_argument("--threshold", type=float, default=0.3, help="detection score threshold")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="detection score threshold (default: the weights' operating threshold)")
     p.add_argument("--topic", default=None, help="image topic of a ROS bag")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -103,9 +105,10 @@ def add_commands(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     dsub = p.add_subparsers(dest="detector_command", required=True, metavar="COMMAND")
     q = dsub.add_parser("train", help="train the detector from scratch (resumable)",
                         description="Train on a dataset folder; checkpoint.pt and detector.pt in --out.")
-    q.add_argument("data", help="dataset folder (from 'detector data')")
+    q.add_argument("data", nargs="?", default=None, help="dataset folder (from 'detector data')")
     q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
     q.add_argument("--iterations", type=int, default=5000)
+    q.add_argument("--lr", type=float, default=3e-3, help="peak learning rate of the one-cycle schedule")
     q.add_argument("--batch", type=int, default=24)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--threads", type=int, default=2, help="PyTorch threads")

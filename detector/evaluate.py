@@ -23,10 +23,15 @@ from tqdm import tqdm
 
 from detector.geometry import sphere_position
 from detector.infer import Detector
+from detector.weights import load_weights, save_weights
 from uvdar.camera import CameraModel, default_rgb_camera
 
 DISTANCE_BINS = (2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0)
 COCO_STATS = ("AP", "AP50", "AP75", "AP_small", "AP_medium", "AP_large")
+# Box size bins of AP50 (sqrt of the box area, px): far drones are the small ones; ">=16" is
+# the predator within about 25 m (beyond the escape's d_E2 = 15 m).
+SIZE_BINS = {"all": (0.0, 1e5), "<16": (0.0, 16.0), "16-32": (16.0, 32.0), "32-96": (32.0, 96.0),
+             ">96": (96.0, 1e5), ">=16": (16.0, 1e5)}
 
 
 def load_split(root: str | Path) -> tuple[pd.DataFrame, dict]:
@@ -62,7 +67,8 @@ def predict(
 
 
 def coco_ap(gt: dict, preds: dict[int, tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:
-    """COCO bbox AP of ``preds`` against the ground truth dict, through pycocotools."""
+    """COCO bbox AP of ``preds`` against the ground truth dict, through pycocotools; with
+    ``AP50_<bin>`` for the box sizes of ``SIZE_BINS`` (NaN where a bin holds no drone)."""
     from pycocotools.coco import COCO
     from pycocotools.cocoeval import COCOeval
 
@@ -85,7 +91,88 @@ def coco_ap(gt: dict, preds: dict[int, tuple[np.ndarray, np.ndarray]]) -> dict[s
         ev.evaluate()
         ev.accumulate()
         ev.summarize()
-    return {k: float(v) for k, v in zip(COCO_STATS, ev.stats[:6])}
+        stats = {k: float(v) for k, v in zip(COCO_STATS, ev.stats[:6])}
+        sized = COCOeval(coco, dets, "bbox")
+        sized.params.areaRng = [[lo**2, hi**2] for lo, hi in SIZE_BINS.values()]
+        sized.params.areaRngLbl = list(SIZE_BINS)
+        sized.evaluate()
+        sized.accumulate()
+    # precision (iou thresholds, recall points, classes, areas, max detections): IoU 0.5, 100 dets
+    precision = sized.eval["precision"][0, :, 0, :, -1]
+    for k, name in enumerate(SIZE_BINS):
+        p = precision[:, k]
+        stats[f"AP50_{name}"] = float(p[p > -1].mean()) if (p > -1).any() else float("nan")
+    return stats
+
+
+def operating_figures(labels: pd.DataFrame, preds: dict[int, tuple[np.ndarray, np.ndarray]],
+                      threshold: float) -> dict[str, float]:
+    """At score ``threshold``: recall at IoU 0.5 of all drones and of those of >= 16 px (the
+    square root of the box area), false detections per empty frame and per frame (a detection
+    matching no drone)."""
+    found, found16, false, empty_false = [], [], 0, 0
+    frames = labels.drop_duplicates("frame")
+    empty = set(frames.loc[frames["x1"].isna(), "frame"])
+    boxes_of = {int(f): g[["x1", "y1", "x2", "y2"]].to_numpy(float)
+                for f, g in labels.dropna(subset=["x1"]).groupby("frame")}
+    for f in frames["frame"]:
+        gt = boxes_of.get(int(f), np.zeros((0, 4)))
+        boxes, scores = preds.get(int(f), (np.zeros((0, 4)), np.zeros(0)))
+        boxes = boxes[scores >= threshold]
+        used = np.zeros(len(gt), bool)
+        for b in boxes:
+            ious = np.where(used, -1.0, _iou(b, gt)) if len(gt) else np.zeros(0)
+            if len(ious) and ious.max() >= 0.5:
+                used[int(np.argmax(ious))] = True
+            else:
+                false += 1
+                empty_false += int(f) in empty
+        size = np.sqrt((gt[:, 2] - gt[:, 0]) * (gt[:, 3] - gt[:, 1]))
+        found += list(used)
+        found16 += list(used[size >= 16])
+    return {"threshold": threshold, "recall_iou50": float(np.mean(found)) if found else float("nan"),
+            "recall_iou50_16px": float(np.mean(found16)) if found16 else float("nan"),
+            "empty_frames": len(empty), "false_per_empty_frame": empty_false / max(len(empty), 1),
+            "false_per_frame": false / max(len(frames), 1)}
+
+
+def choose_threshold(empty_scores: list[np.ndarray], per_frame: float = 0.02) -> float:
+    """The lowest score threshold at which frames without a drone get at most ``per_frame``
+    false detections on average; ``empty_scores``: the detection scores of each empty frame."""
+    scores = np.sort(np.concatenate([np.asarray(s, float) for s in empty_scores] + [np.zeros(0)]))[::-1]
+    allowed = int(np.floor(per_frame * len(empty_scores)))  # detections the frames may hold in all
+    if len(scores) <= allowed:
+        return 0.05
+    return float(min(max(scores[allowed] + 1e-4, 0.05), 0.99))
+
+
+def average_precision(gt: list[np.ndarray], preds: list[tuple[np.ndarray, np.ndarray]],
+                      iou: float = 0.5) -> float:
+    """AP at IoU ``iou`` of one class (all-point interpolation, as COCO and VOC 2010 on): ``gt``
+    the ``(n,4)`` boxes of each image, ``preds`` its (boxes, scores). NaN without ground truth."""
+    total = sum(len(g) for g in gt)
+    if total == 0:
+        return float("nan")
+    scores, hits = [], []
+    for boxes, (pb, ps) in zip(gt, preds):
+        used = np.zeros(len(boxes), bool)
+        for k in np.argsort(-ps, kind="stable"):
+            hit = False
+            if len(boxes):
+                ious = np.where(used, -1.0, _iou(pb[k], boxes))
+                j = int(np.argmax(ious))
+                if ious[j] >= iou:
+                    used[j] = hit = True
+            scores.append(ps[k])
+            hits.append(hit)
+    if not hits:
+        return 0.0
+    order = np.argsort(-np.asarray(scores), kind="stable")
+    tp = np.cumsum(np.asarray(hits)[order])
+    recall = tp / total
+    precision = tp / np.arange(1, len(tp) + 1)
+    envelope = np.maximum.accumulate(precision[::-1])[::-1]
+    return float(np.sum(np.diff(np.concatenate([[0.0], recall])) * envelope))
 
 
 def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
@@ -186,6 +273,7 @@ def evaluate(
         "frames": len(frames),
         "drones": int(labels["x1"].notna().sum()),
         "coco": ap,
+        "operating": operating_figures(labels, preds, detector.threshold),
         "median_rel_range_error_upto_20m": float(upto20["rel_error"].median()),
         "median_rel_range_error_upto_20m_apparent_radius": float(upto20["rel_error_apparent"].median()),
         "median_rel_range_error_all": float(per["rel_error"].median()),
@@ -198,3 +286,27 @@ def evaluate(
         .reset_index()
         .to_dict(orient="records"),
     }
+
+
+def calibrate_threshold(weights: str | Path, frames, count: int, per_frame: float = 0.02, batch: int = 8,
+                        progress: bool = True) -> float:
+    """Choose the operating threshold of ``weights`` (``choose_threshold`` on ``count`` frames
+    without a drone from ``frames(count, width, height)``, RGB at the detector's 752x480) and
+    write it into their metadata (``Detector`` and ``detect`` use it by default); returns it."""
+    camera = default_rgb_camera()
+    detector = Detector(weights, threshold=0.01)
+    scores, chunk = [], []
+    for img in tqdm(frames(count, camera.width, camera.height), total=count, desc="empty frames",
+                    unit="frame", disable=not progress):
+        chunk.append(img)
+        if len(chunk) == batch:
+            scores += [d.scores for d in detector.detect(np.stack(chunk))]
+            chunk = []
+    if chunk:
+        scores += [d.scores for d in detector.detect(np.stack(chunk))]
+    threshold = choose_threshold(scores, per_frame)
+    model, meta = load_weights(weights)
+    meta["operating_threshold"] = threshold
+    meta["operating_threshold_rule"] = f"{per_frame:g} false detections a frame, {count} frames, no drone"
+    save_weights(model, weights, meta)
+    return threshold

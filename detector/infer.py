@@ -68,14 +68,14 @@ class Detector:
         weights: str | Path | None = None,
         camera: CameraModel | None = None,
         radius: float = PREDATOR_RADIUS,
-        threshold: float = 0.3,
+        threshold: float | None = None,
         max_detections: int = 10,
         sigma_px: float = 1.0,
         threads: int | None = None,
     ) -> None:
         if radius <= 0:
             raise ValueError(f"radius must be positive, got {radius}")
-        self.camera, self.radius, self.threshold = camera, radius, threshold
+        self.camera, self.radius = camera, radius
         self.max_detections, self.sigma_px = max_detections, sigma_px
         if threads is not None:
             torch.set_num_threads(threads)
@@ -89,6 +89,10 @@ class Detector:
             self.model, self.meta = load_weights(weights)
             self.model = self.model.to(memory_format=torch.channels_last)
         self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        # The operating threshold: the caller's, else the one chosen for the weights (kept in
+        # their metadata, see ``detector.evaluate.choose_threshold``), else 0.3.
+        chosen = self.meta.get("operating_threshold")
+        self.threshold = float(threshold if threshold is not None else chosen if chosen is not None else 0.3)
 
     @staticmethod
     def _onnx_session(path: Path, threads: int | None):

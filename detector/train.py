@@ -1,12 +1,17 @@
-"""Training the detector from scratch on a rendered dataset (``synth_data.predator``).
+"""Training the detector on rendered frames and on domain-randomised composites.
 
-Samples are random square crops of the full frames (a drone in most of them), with
-scale jitter, horizontal flips and colour jitter; targets are CenterNet's: a
+Two sources of training crops, mixed by ``TrainConfig.randomised``: random square crops of
+a rendered dataset's full frames (``synth_data.predator``; a drone in most of them, with
+scale jitter, horizontal flips and colour jitter), and crops composited at training time
+from a bank of randomised drone sprites over randomised backgrounds, distractors and camera
+effects (``synth_data.randomise``, Tobin et al. 2017). Targets are CenterNet's: a
 Gaussian peak per drone centre on the stride-4 heatmap (radius from the box size,
 as in Zhou et al. 2019), log box size and sub-cell offset at the peak. Loss:
 penalty-reduced focal loss on the heatmap, L1 on size and offset. AdamW with a
-cosine schedule; checkpoints hold the model, optimiser and sampler state, so a
-stopped run resumes where it was.
+cosine schedule; checkpoints hold the model, optimiser, schedule and sampler state, so
+a stopped run resumes where it was, and the training log (``train_log.csv``) holds the loss
+of every iteration and, at each checkpoint, AP50 on a fixed validation set of composites
+drawn from seeds the training never draws.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ import torch.nn.functional as F
 from torch import Tensor
 from tqdm import tqdm
 
-from detector.model import STRIDE, CenterNet, ModelConfig, boxes_at
+from detector.evaluate import average_precision
+from detector.model import STRIDE, CenterNet, ModelConfig, boxes_at, decode
 from detector.weights import load_weights, save_weights
 
 
@@ -43,6 +49,15 @@ class TrainConfig:
     threads: int = 2
     checkpoint_every: int = 200
     giou: float = 0.0  # weight of the GIoU box loss (0: CenterNet's L1 terms only)
+    randomised: float = 0.0  # share of the crops composited from sprites (1: no rendered dataset)
+    validation: int = 128  # composited crops AP50 is measured on at each checkpoint (0: none)
+    workers: int = 0  # processes making the crops of the next iterations (0: the training's own)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.randomised <= 1:
+            raise ValueError(f"randomised must lie in [0, 1], got {self.randomised}")
+        if self.iterations < 1 or self.batch < 1 or self.crop % 32:
+            raise ValueError("iterations and batch must be positive and crop a multiple of 32")
 
 
 class CropSampler:
@@ -101,6 +116,46 @@ class CropSampler:
         gain = rng.uniform(0.8, 1.2) * rng.uniform(0.92, 1.08, 3)
         out = np.clip(out * gain + rng.uniform(-20, 20), 0, 255).astype(np.uint8)
         return out, bx
+
+
+class MixedSampler:
+    """Each crop from one of ``samplers``, drawn with probabilities ``weights``."""
+
+    def __init__(self, samplers: list, weights: list[float]) -> None:
+        total = float(sum(weights))
+        if not samplers or len(samplers) != len(weights) or total <= 0:
+            raise ValueError("MixedSampler needs samplers with positive total weight")
+        self.samplers, self.p = samplers, np.asarray(weights, float) / total
+        self.crop = samplers[0].crop
+
+    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        return self.samplers[int(rng.choice(len(self.samplers), p=self.p))].sample(rng)
+
+
+VALIDATION_SEED = 7_000_003  # the validation composites' seed; training draws from TrainConfig.seed
+
+
+def validation_set(sampler, count: int) -> tuple[Tensor, list[np.ndarray]]:
+    """``count`` fixed crops of ``sampler`` and their boxes (the same for every checkpoint)."""
+    rng = np.random.default_rng(VALIDATION_SEED)
+    imgs, boxes = zip(*(sampler.sample(rng) for _ in range(count)))
+    x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255)
+    return x.contiguous(memory_format=torch.channels_last), list(boxes)
+
+
+def validate(model: CenterNet, val: tuple[Tensor, list[np.ndarray]], batch: int = 32) -> float:
+    """AP50 of ``model`` on a validation set from ``validation_set``."""
+    x, boxes = val
+    preds = []
+    was_training = model.training
+    model.eval()
+    with torch.inference_mode():
+        for i in range(0, len(x), batch):
+            for d in decode(model(x[i:i + batch]), k=20, threshold=0.01):
+                d = d.numpy()
+                preds.append((d[:, :4], d[:, 4]))
+    model.train(was_training)
+    return average_precision(boxes, preds, 0.5)
 
 
 def gaussian_radius(h: float, w: float, min_overlap: float = 0.7) -> float:
@@ -179,15 +234,61 @@ def loss(out: Tensor, tgt: dict[str, Tensor], giou_weight: float = 0.0) -> tuple
     return total, parts
 
 
-def _batch(sampler: CropSampler, rng: np.random.Generator, n: int) -> tuple[Tensor, dict[str, Tensor]]:
+_SAMPLER = None  # the sampler of a prefetching worker process (inherited through fork)
+
+
+def _crops(sampler, seed: int, iteration: int, n: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The ``n`` crops of an iteration: drawn from ``(seed, iteration)`` alone, so that a resumed
+    or prefetched run draws what an uninterrupted one does."""
+    rng = np.random.default_rng([seed, iteration])
     imgs, boxes = zip(*(sampler.sample(rng) for _ in range(n)))
-    x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255)
-    x = x.contiguous(memory_format=torch.channels_last)  # NHWC in memory, as the model
-    return x, targets(list(boxes), sampler.crop)
+    return np.stack(imgs), list(boxes)
+
+
+def _worker_crops(seed: int, iteration: int, n: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    return _crops(_SAMPLER, seed, iteration, n)
+
+
+def _set_sampler(sampler) -> None:
+    global _SAMPLER
+    _SAMPLER = sampler
+
+
+class _Batches:
+    """The iterations' crops, made ``workers`` iterations ahead in worker processes (0: here)."""
+
+    def __init__(self, sampler, seed: int, n: int, workers: int) -> None:
+        self.sampler, self.seed, self.n, self.pool, self.ahead = sampler, seed, n, None, {}
+        if workers > 0:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(workers, mp.get_context("fork"), initializer=_set_sampler,
+                                            initargs=(sampler,))
+            self.depth = 2 * workers
+
+    def get(self, iteration: int, last: int) -> tuple[Tensor, dict[str, Tensor]]:
+        if self.pool is None:
+            imgs, boxes = _crops(self.sampler, self.seed, iteration, self.n)
+        else:
+            for k in range(iteration, min(iteration + self.depth, last)):
+                if k not in self.ahead:
+                    self.ahead[k] = self.pool.submit(_worker_crops, self.seed, k, self.n)
+            imgs, boxes = self.ahead.pop(iteration).result()
+        x = torch.from_numpy(imgs).permute(0, 3, 1, 2).float().div_(255)
+        x = x.contiguous(memory_format=torch.channels_last)  # NHWC in memory, as the model
+        return x, targets(boxes, self.sampler.crop)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+
+LOG_COLUMNS = ["iteration", "loss", "focal", "size", "offset", "giou", "val_ap50"]
 
 
 def train(
-    data: str | Path,
+    data: str | Path | None,
     out: str | Path,
     config: TrainConfig | None = None,
     model_config: ModelConfig | None = None,
@@ -195,18 +296,36 @@ def train(
     resume: bool = True,
     stop_at: int | None = None,
     init: str | Path | None = None,
+    composites=None,
 ) -> Path:
-    """Train on ``data`` (a dataset folder); checkpoints and the final weights go to
-    ``out`` (``checkpoint.pt``, ``detector.pt``); returns the weights' path. With
-    ``stop_at``, stop after that iteration with a checkpoint (resume later); returns the
-    checkpoint's path then. ``init``: start from these weights (a second schedule on a
-    trained model) instead of from scratch; its training time adds to this run's."""
+    """Train on ``data`` (a dataset folder) and on ``composites`` (a sampler of composited
+    crops of ``config.crop`` px, e.g. ``synth_data.randomise.CompositeSampler``: ``sample(rng)``
+    gives an RGB crop and its boxes), ``config.randomised`` of the crops (``data`` None: all);
+    checkpoints and the final weights go to ``out`` (``checkpoint.pt``, ``detector.pt``,
+    ``train_log.csv``); returns the weights' path. With ``stop_at``, stop after that
+    iteration with a checkpoint (resume later); returns the checkpoint's path then.
+    ``init``: start from these weights (a second schedule on a trained model) instead of
+    from scratch; its training time adds to this run's."""
     cfg = config or TrainConfig()
+    if data is None and (composites is None or cfg.randomised < 1):
+        raise ValueError("training without a dataset needs composites and randomised = 1")
+    if cfg.randomised > 0 and composites is None:
+        raise ValueError(f"randomised = {cfg.randomised} needs a sampler of composites")
+    if composites is not None and composites.crop != cfg.crop:
+        raise ValueError(f"composites are {composites.crop} px crops, the training's {cfg.crop} px")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    sampler = CropSampler(data, cfg.crop, cfg.p_object_crop, cfg.scale)
+    randomised = composites
+    rendered = CropSampler(data, cfg.crop, cfg.p_object_crop, cfg.scale) if data is not None else None
+    if rendered is None:
+        sampler = randomised
+    elif randomised is None or cfg.randomised == 0:
+        sampler = rendered
+    else:
+        sampler = MixedSampler([rendered, randomised], [1 - cfg.randomised, cfg.randomised])
+    val = validation_set(randomised or rendered, cfg.validation) if cfg.validation else None
     model = CenterNet(model_config)
     earlier_s = 0.0
     if init is not None:
@@ -217,7 +336,6 @@ def train(
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, max_lr=cfg.lr, total_steps=cfg.iterations, pct_start=0.05
     )
-    rng = np.random.default_rng(cfg.seed)
     start = 0
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.is_file():
@@ -225,10 +343,8 @@ def train(
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
-        rng.bit_generator.state = state["rng"]
-        start = state["iteration"]
+        start = state["iteration"]  # the sampler's state: each iteration's crops come from (seed, iteration)
         earlier_s = float(state.get("seconds", earlier_s))
-    history = []
     model = model.to(memory_format=torch.channels_last)  # ~1.5x faster convolutions on CPU
     model.train()
     bar = tqdm(
@@ -240,41 +356,50 @@ def train(
         total=cfg.iterations,
     )
     t0 = time.perf_counter()
-    for it in bar:
-        x, tgt = _batch(sampler, rng, cfg.batch)
-        total, parts = loss(model(x), tgt, cfg.giou)
-        opt.zero_grad(set_to_none=True)
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
-        opt.step()
-        sched.step()
-        history.append({"iteration": it + 1, "loss": float(total.detach()), **parts})
-        bar.set_postfix(loss=f"{history[-1]['loss']:.3f}")
-        stopping = stop_at is not None and it + 1 >= stop_at
-        if (it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations or stopping:
-            tmp = ckpt.with_suffix(".partial")
-            torch.save(
-                {
-                    "model": model.state_dict(),
-                    "optimizer": opt.state_dict(),
-                    "scheduler": sched.state_dict(),
-                    "rng": rng.bit_generator.state,
-                    "iteration": it + 1,
-                    "seconds": earlier_s + time.perf_counter() - t0,
-                },
-                tmp,
-            )
-            tmp.replace(ckpt)
-            log = out / "train_log.csv"
-            pd.DataFrame(history).to_csv(log, mode="a", header=not log.exists(), index=False)
-            history = []
-        if stopping:
-            return ckpt
-    model = model.to(memory_format=torch.contiguous_format).eval()
-    meta = {
-        "train_config": {k: v for k, v in cfg.__dict__.items()},
-        "data": str(data),
-        "train_seconds": earlier_s + time.perf_counter() - t0,  # resumed parts and ``init`` included
-        "init": str(init) if init is not None else None,
-    }
-    return save_weights(model, out / "detector.pt", meta)
+    batches = _Batches(sampler, cfg.seed, cfg.batch, cfg.workers)
+    try:
+        history = []
+        for it in bar:
+            x, tgt = batches.get(it, cfg.iterations)
+            total, parts = loss(model(x), tgt, cfg.giou)
+            opt.zero_grad(set_to_none=True)
+            total.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            opt.step()
+            sched.step()
+            history.append({"iteration": it + 1, "loss": float(total.detach()), **parts})
+            bar.set_postfix(loss=f"{history[-1]['loss']:.3f}")
+            stopping = stop_at is not None and it + 1 >= stop_at
+            if (it + 1) % cfg.checkpoint_every == 0 or it + 1 == cfg.iterations or stopping:
+                tmp = ckpt.with_suffix(".partial")
+                torch.save(
+                    {
+                        "model": model.state_dict(),
+                        "optimizer": opt.state_dict(),
+                        "scheduler": sched.state_dict(),
+                        "iteration": it + 1,
+                        "seconds": earlier_s + time.perf_counter() - t0,
+                    },
+                    tmp,
+                )
+                tmp.replace(ckpt)
+                if val is not None:
+                    history[-1]["val_ap50"] = validate(model, val)
+                    bar.write(f"iteration {it + 1}: validation AP50 {history[-1]['val_ap50']:.3f}")
+                log = out / "train_log.csv"
+                rows = pd.DataFrame(history).reindex(columns=LOG_COLUMNS)
+                rows.to_csv(log, mode="a", header=not log.exists(), index=False)
+                history = []
+            if stopping:
+                return ckpt
+        model = model.to(memory_format=torch.contiguous_format).eval()
+        meta = {
+            "train_config": {k: v for k, v in cfg.__dict__.items()},
+            "data": str(data) if data is not None else None,
+            "composites": str(getattr(composites, "source", composites)) if composites is not None else None,
+            "train_seconds": earlier_s + time.perf_counter() - t0,  # resumed parts and ``init`` included
+            "init": str(init) if init is not None else None,
+        }
+        return save_weights(model, out / "detector.pt", meta)
+    finally:
+        batches.close()

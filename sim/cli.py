@@ -47,6 +47,59 @@ def _detector_data(args: argparse.Namespace) -> int:
     return 0
 
 
+def _detector_sprites(args: argparse.Namespace) -> int:
+    from synth_data.randomise import SpriteBank
+
+    if args.count < 1:
+        raise ValueError(f"--count must be at least 1, got {args.count}")
+    path = SpriteBank.render(args.count, args.seed, progress=not args.quiet).save(args.out)
+    print(f"wrote {args.count} drone sprites to {path}")
+    return 0
+
+
+def _detector_train(args: argparse.Namespace) -> int:
+    """``detector train`` with domain-randomised composites (``--sprites``) beside or instead of
+    a rendered dataset."""
+    from detector.train import TrainConfig, train
+    from synth_data.randomise import CompositeSampler
+
+    randomised = args.randomised if args.randomised is not None else (1.0 if args.data is None else 0.0)
+    if args.data is None and not args.sprites:
+        raise ValueError("give a dataset folder, sprite banks (--sprites), or both")
+    cfg = TrainConfig(iterations=args.iterations, batch=args.batch, seed=args.seed, threads=args.threads,
+                      randomised=randomised if args.sprites else 0.0, lr=args.lr)
+    composites = CompositeSampler(args.sprites, cfg.crop) if args.sprites else None
+    path = train(args.data, args.out, cfg, progress=not args.quiet, resume=not args.restart, init=args.init,
+                 composites=composites)
+    print(f"wrote {path}")
+    return 0
+
+
+def _detector_calibrate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from detector.evaluate import calibrate_threshold
+    from synth_data.predator import FrameOptions, PredatorFrameRenderer
+    from synth_data.randomise import ComposeOptions, SpriteBank, compose
+
+    bank = SpriteBank([s for p in args.sprites for s in SpriteBank.load(p).sprites])
+    options = ComposeOptions(p_empty=1.0)
+    rendered = PredatorFrameRenderer(options=FrameOptions(p_empty=1.0))  # the training backgrounds
+
+    def frames(count: int, width: int, height: int):
+        """Every other frame composited, the others rendered as the training frames are."""
+        rng = np.random.default_rng(args.seed)
+        for k in range(count):
+            yield compose(rng, bank, height, width, options)[0] if k % 2 == 0 else \
+                rendered.render(args.seed, k).image
+
+    threshold = calibrate_threshold(args.weights, frames, args.frames, args.per_frame,
+                                    progress=not args.quiet)
+    print(f"operating threshold {threshold:.3f} ({args.per_frame:g} false detections per frame on "
+          f"{args.frames} frames without a drone) written to {args.weights}")
+    return 0
+
+
 def _sim_run(args: argparse.Namespace) -> int:
     from sim.engine import Simulation
     from sim.metrics import compute
@@ -169,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = dsub.add_parser("data", help="render a dataset split on Dask",
                         description="Render RGB predator frames with labels "
                                     "(images/, labels.csv, coco.json).")
-    q.add_argument("--split", choices=["train", "test", "heldout"], default="train")
+    q.add_argument("--split", choices=["train", "test", "heldout", "unseen"], default="train")
     q.add_argument("--count", type=int, required=True, help="number of frames")
     q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
     q.add_argument("--seed", type=int, default=None, help="seed (default: the split's)")
@@ -177,6 +230,34 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_detector_data)
+    q = dsub.add_parser("sprites", help="render a bank of domain-randomised drone sprites",
+                        description="Render drones with random materials, translucent rotor discs "
+                                    "and random light (pyrender) into a sprite bank (.npz) for "
+                                    "'detector train --sprites'.")
+    q.add_argument("--count", type=int, required=True, help="number of sprites")
+    q.add_argument("--seed", type=int, default=100)
+    q.add_argument("--out", required=True, type=Path, help="output .npz")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_detector_sprites)
+    q = dsub.choices["train"]
+    q.add_argument("--sprites", nargs="+", default=None, type=Path,
+                   help="sprite banks: train on crops composited from them (domain randomisation)")
+    q.add_argument("--randomised", type=float, default=None,
+                   help="share of composited crops (default: 1 without a dataset, 0 without sprites)")
+    q.set_defaults(func=_detector_train)
+    q = dsub.add_parser("calibrate", help="choose the weights' operating threshold",
+                        description="Run the weights on frames without a drone (half composited "
+                                    "from the sprites, half rendered over the training backgrounds) "
+                                    "and write into them the lowest threshold that keeps false "
+                                    "detections at --per-frame per frame ('detect' uses it by "
+                                    "default).")
+    q.add_argument("--weights", required=True, type=Path, help="weights (.pt), updated in place")
+    q.add_argument("--sprites", nargs="+", required=True, type=Path, help="sprite banks")
+    q.add_argument("--frames", type=int, default=400, help="empty 752x480 frames")
+    q.add_argument("--per-frame", type=float, default=0.02, help="false detections per frame allowed")
+    q.add_argument("--seed", type=int, default=9_000_001)
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_detector_calibrate)
 
     p = sub.add_parser("demo", help="the main job on its embedded defaults",
                        description="Run the default scenario (four-uvdar-one-nocomm with render "

@@ -47,7 +47,7 @@ def rgb_rig() -> CameraRig:
 class CnnPredatorSensing:
     """Renders and runs the detector for the MAVs that see the predator."""
 
-    def __init__(self, seed: int, threshold: float = 0.3) -> None:
+    def __init__(self, seed: int, threshold: float | None = None) -> None:
         self.camera = default_rgb_camera()
         self.rig = rgb_rig()
         self.drone = random_drone(np.random.default_rng([seed, 77]), "hexa")

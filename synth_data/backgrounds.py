@@ -4,8 +4,9 @@ Vectorised numpy/OpenCV drawing, a few milliseconds a frame: a sky (gradient,
 clouds from upsampled noise), a tilted horizon, textured ground, and per family
 the clutter a drone is seen against: tree lines and single trees (``field``,
 ``forest``), buildings with windows and poles (``town``), ridges with snow
-(``mountains``, kept out of training). Birds, power lines and leaves are
-distractors: small dark things that are not drones.
+(``mountains``, kept out of training), sea with glitter, a beach and a far coast
+(``coast``, used neither in training nor in the domain-randomised data). Birds, power
+lines and leaves are distractors: small dark things that are not drones.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ Image = NDArray[np.uint8]
 
 TRAIN_BACKGROUNDS = ("field", "forest", "town")
 HELD_OUT_BACKGROUNDS = ("mountains",)
-BACKGROUNDS = TRAIN_BACKGROUNDS + HELD_OUT_BACKGROUNDS
+UNSEEN_BACKGROUNDS = ("coast",)
+BACKGROUNDS = TRAIN_BACKGROUNDS + HELD_OUT_BACKGROUNDS + UNSEEN_BACKGROUNDS
 
 _SKIES = np.array(
     [  # (top, horizon) RGB: clear, hazy, overcast, dusk
@@ -34,6 +36,7 @@ _GROUNDS = {
     "forest": np.array([[40, 70, 30], [60, 80, 40]], np.float32),
     "town": np.array([[100, 100, 100], [90, 110, 60], [130, 120, 110]], np.float32),
     "mountains": np.array([[110, 100, 90], [140, 135, 130]], np.float32),
+    "coast": np.array([[40, 90, 120], [60, 110, 110], [30, 70, 100]], np.float32),  # the sea
 }
 
 
@@ -117,6 +120,35 @@ def _ridges(img: Image, rng: np.random.Generator, horizon) -> None:
             cv2.fillPoly(img, [top], (235, 240, 245), cv2.LINE_AA)
 
 
+def _coast(img: Image, rng: np.random.Generator, horizon) -> None:
+    """Waves and sun glitter on the sea below the horizon, a far coast on it, a beach in front."""
+    h, w = img.shape[:2]
+    for _ in range(int(rng.integers(40, 120))):  # wave crests: short light strokes
+        x, y = rng.uniform(0, w), rng.uniform(0, h)
+        if y < horizon(x) + 2:
+            continue
+        depth = (y - horizon(x)) / max(h - horizon(x), 1)
+        length = 3 + 25 * depth * rng.uniform(0.5, 1.5)
+        shade = int(rng.integers(150, 230))
+        end = (int(x + length), int(y + rng.normal(0, 1)))
+        cv2.line(img, (int(x - length), int(y)), end, (shade,) * 3, 1, cv2.LINE_AA)
+    for _ in range(int(rng.integers(0, 60))):  # glitter: single bright pixels near the horizon
+        x = rng.uniform(0, w)
+        y = horizon(x) + abs(rng.normal(0, 0.08 * h))
+        if 0 <= y < h:
+            img[int(y), int(x)] = (255, 250, 235)
+    if rng.random() < 0.7:  # the far coast: a low flat band on the horizon
+        xs = np.linspace(-10, w + 10, 30)
+        ys = np.array([horizon(x) for x in xs]) - np.abs(np.cumsum(rng.normal(0, 2, len(xs)))) - 2
+        base = np.column_stack([xs, [horizon(x) + 1 for x in xs]])
+        poly = np.vstack([np.column_stack([xs, ys]), base[::-1]])
+        cv2.fillPoly(img, [poly.astype(np.int32)], _dark(rng, (90, 105, 100)), cv2.LINE_AA)
+    if rng.random() < 0.5:  # a beach across the bottom
+        top = h - rng.uniform(0.05, 0.3) * h
+        pts = np.array([[0, top + rng.normal(0, 10)], [w, top + rng.normal(0, 10)], [w, h], [0, h]])
+        cv2.fillPoly(img, [pts.astype(np.int32)], _dark(rng, (200, 185, 150)), cv2.LINE_AA)
+
+
 def _distractors(img: Image, rng: np.random.Generator, sky_bottom: float) -> None:
     h, w = img.shape[:2]
     for _ in range(int(rng.poisson(1.5))):  # birds: a small dark V or blob
@@ -196,6 +228,8 @@ def background(rng: np.random.Generator, width: int, height: int, family: str) -
     elif family == "town":
         _buildings(img, rng, horizon, int(rng.integers(2, 12)))
         _trees(img, rng, horizon, int(rng.integers(0, 6)), (20, 80))
+    elif family == "coast":
+        _coast(img, rng, horizon)
     else:
         _ridges(img, rng, horizon)
     _distractors(img, rng, min(h, max(0.0, y_h)))

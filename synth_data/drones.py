@@ -8,7 +8,9 @@ origin the body centre; ``radius`` is the bounding sphere about that origin, the
 sphere that (3.6)-(3.8) localise.
 
 Families: ``quad``, ``hexa`` (training and test), ``octo`` (coaxial X8-like, kept
-out of training to test drones the detector never saw).
+out of training to test drones the detector never saw), ``ducted`` (an X quad of another
+build: a rounded shell for a body, rotors in ducts, skids, in safety colours; never used
+in training nor in the domain-randomised sprites, the generalisation test's own drones).
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ Vec = NDArray[np.float64]
 
 TRAIN_FAMILIES = ("quad", "hexa")
 HELD_OUT_FAMILIES = ("octo",)
-FAMILIES = TRAIN_FAMILIES + HELD_OUT_FAMILIES
+UNSEEN_FAMILIES = ("ducted",)
+FAMILIES = TRAIN_FAMILIES + HELD_OUT_FAMILIES + UNSEEN_FAMILIES
 _ARMS = {"quad": 4, "hexa": 6, "octo": 8}
 
 
@@ -30,8 +33,9 @@ _ARMS = {"quad": 4, "hexa": 6, "octo": 8}
 class Part:
     """One box or cylinder of a drone, in the body frame."""
 
-    kind: str  # "box" or "cylinder"
-    size: tuple[float, ...]  # box: extents (x, y, z); cylinder: (radius, height)
+    kind: str  # "box", "cylinder", "ellipsoid" or "ring"
+    size: tuple[float, ...]  # box: extents (x, y, z); cylinder: (radius, height); ellipsoid: radii
+    # (x, y, z); ring: (inner radius, outer radius, height), about z
     transform: Vec  # (4,4) body-from-part
     colour: tuple[float, float, float]  # linear RGB, 0-1
 
@@ -56,17 +60,34 @@ class DroneModel:
 
         meshes = []
         for part in self.parts:
-            if part.kind == "box":
-                m = trimesh.creation.box(extents=part.size)
-            else:
-                m = trimesh.creation.cylinder(radius=part.size[0], height=part.size[1], sections=20)
-            m.apply_transform(part.transform)
+            m = part_mesh(part)
             rgba = np.array([*part.colour, 1.0]) * 255
             m.visual.face_colors = np.tile(rgba.astype(np.uint8), (len(m.faces), 1))
             meshes.append(m)
         mesh = trimesh.util.concatenate(meshes)
         object.__setattr__(self, "_trimesh", mesh)
         return mesh
+
+
+def part_mesh(part: Part, placed: bool = True):
+    """The part as a ``trimesh.Trimesh`` (no colours): in the body frame, or with ``placed``
+    False in its own (before ``part.transform``)."""
+    import trimesh
+
+    if part.kind == "box":
+        m = trimesh.creation.box(extents=part.size)
+    elif part.kind == "cylinder":
+        m = trimesh.creation.cylinder(radius=part.size[0], height=part.size[1], sections=20)
+    elif part.kind == "ellipsoid":
+        m = trimesh.creation.icosphere(subdivisions=2)
+        m.apply_scale(part.size)
+    elif part.kind == "ring":
+        m = trimesh.creation.annulus(r_min=part.size[0], r_max=part.size[1], height=part.size[2], sections=24)
+    else:
+        raise ValueError(f"unknown part kind '{part.kind}'")
+    if placed:
+        m.apply_transform(part.transform)
+    return m
 
 
 def _translate(x: float, y: float, z: float) -> Vec:
@@ -115,6 +136,8 @@ def random_drone(
     """A random drone of ``family`` (default: one of ``families``)."""
     if family is None:
         family = str(families[rng.integers(len(families))])
+    if family == "ducted":
+        return _finished(family, _ducted_parts(rng), 0.0)
     if family not in _ARMS:
         raise ValueError(f"unknown drone family '{family}' (one of {', '.join(FAMILIES)})")
     arms = _ARMS[family]
@@ -179,15 +202,55 @@ def random_drone(
         parts.append(
             Part("box", (g, g, g), _translate(body[0] * 0.4, 0.0, -body[2] / 2 - g / 2), (0.1, 0.1, 0.1))
         )
-    model = DroneModel(family=family, parts=tuple(parts), radius=0.0, span=2 * arm_len)
+    return _finished(family, parts, 2 * arm_len)
+
+
+def _finished(family: str, parts: list[Part], span: float) -> DroneModel:
+    """The model with its bounding sphere and apparent radius (``span`` 0: from the parts)."""
+    model = DroneModel(family=family, parts=tuple(parts), radius=0.0, span=span)
     verts = model.trimesh().vertices
+    if span <= 0:
+        span = float(np.ptp(verts[:, 0]) + np.ptp(verts[:, 1])) / 2
     return DroneModel(
         family=family,
         parts=model.parts,
         radius=float(np.linalg.norm(verts, axis=1).max()),
-        span=2 * arm_len,
+        span=span,
         apparent_radius=apparent_radius(verts),
     )
+
+
+_SAFETY = np.array(  # orange, lime, yellow, white, black: the ducted family's own colours
+    [[1.0, 0.35, 0.0], [0.75, 1.0, 0.1], [1.0, 0.85, 0.0], [0.95, 0.95, 0.95], [0.1, 0.1, 0.12]]
+)
+
+
+def _ducted_parts(rng: np.random.Generator) -> list[Part]:
+    """An X quad with a rounded shell, four ducted rotors on short struts and two skids."""
+    reach = float(rng.uniform(0.15, 0.35))  # body centre to rotor axis (m)
+    shell, accent = _SAFETY[rng.integers(len(_SAFETY))], _SAFETY[rng.integers(len(_SAFETY))]
+    shell = tuple(np.clip(shell + rng.normal(0, 0.04, 3), 0, 1))
+    accent = tuple(np.clip(accent + rng.normal(0, 0.04, 3), 0, 1))
+    duct_r = reach * rng.uniform(0.5, 0.68)
+    duct_h = reach * rng.uniform(0.12, 0.25)
+    parts = [Part("ellipsoid", (reach * 0.45, reach * 0.32, reach * 0.2), np.eye(4), shell)]
+    for k in range(4):
+        a = np.pi / 4 + np.pi / 2 * k
+        c = np.array([np.cos(a), np.sin(a), 0.0]) * reach
+        t, length = _cylinder_along(c * 0.3, c * (1 - duct_r / reach * 0.9))
+        parts.append(Part("cylinder", (reach * 0.05, length), t, accent))
+        parts.append(Part("ring", (duct_r * 0.92, duct_r, duct_h), _translate(*c), shell))
+        parts.append(Part("cylinder", (duct_r * 0.18, duct_h * 0.8), _translate(*c), (0.1, 0.1, 0.1)))
+    skid_z = -reach * rng.uniform(0.3, 0.5)
+    for side in (-1, 1):
+        y = side * reach * 0.35
+        t, length = _cylinder_along(np.array([-reach * 0.5, y, skid_z]), np.array([reach * 0.5, y, skid_z]))
+        parts.append(Part("cylinder", (reach * 0.025, length), t, accent))
+        for x in (-0.25, 0.25):
+            t, length = _cylinder_along(np.array([x * reach, y * 0.6, -reach * 0.15]),
+                                        np.array([x * reach, y, skid_z]))
+            parts.append(Part("cylinder", (reach * 0.02, length), t, accent))
+    return parts
 
 
 def apparent_radius(vertices: Vec, views: int = 72) -> float:

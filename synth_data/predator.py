@@ -30,8 +30,21 @@ import pandas as pd
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from synth_data.backgrounds import BACKGROUNDS, HELD_OUT_BACKGROUNDS, TRAIN_BACKGROUNDS, background
-from synth_data.drones import FAMILIES, HELD_OUT_FAMILIES, TRAIN_FAMILIES, DroneModel, random_drone
+from synth_data.backgrounds import (
+    BACKGROUNDS,
+    HELD_OUT_BACKGROUNDS,
+    TRAIN_BACKGROUNDS,
+    UNSEEN_BACKGROUNDS,
+    background,
+)
+from synth_data.drones import (
+    FAMILIES,
+    HELD_OUT_FAMILIES,
+    TRAIN_FAMILIES,
+    UNSEEN_FAMILIES,
+    DroneModel,
+    random_drone,
+)
 from synth_data.pyrender_renderer import _import_pyrender, _offscreen
 from uvdar.camera import PinholeCamera, default_rgb_camera
 
@@ -241,11 +254,7 @@ class PredatorFrameRenderer:
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.4, 0.9))  # optics
         if rng.random() < self.options.p_motion_blur:
             length = int(rng.integers(3, 10))
-            k = np.zeros((length, length), np.float32)
-            k[length // 2] = 1.0 / length
-            rot = cv2.getRotationMatrix2D(((length - 1) / 2, (length - 1) / 2), rng.uniform(0, 180), 1.0)
-            k = cv2.warpAffine(k, rot, (length, length))
-            img = cv2.filter2D(img, -1, k / max(k.sum(), 1e-6))
+            img = motion_blur(img, length, rng.uniform(0, 180))
         gain = rng.uniform(0.6, 1.3) * rng.uniform(0.9, 1.1, 3)  # exposure, white balance
         img = cv2.multiply(img, tuple(float(g) for g in gain) + (0.0,))
         lut = 255.0 * (np.arange(256) / 255.0) ** rng.uniform(0.8, 1.25)  # gamma
@@ -254,12 +263,26 @@ class PredatorFrameRenderer:
         return np.clip(out + noise + 0.5, 0, 255).astype(np.uint8)
 
 
+def motion_blur(img: NDArray[np.float32], length: int, angle: float) -> NDArray[np.float32]:
+    """``img`` smeared along a line of ``length`` px at ``angle`` degrees (a camera moving during
+    the exposure)."""
+    k = np.zeros((length, length), np.float32)
+    k[length // 2] = 1.0 / length
+    rot = cv2.getRotationMatrix2D(((length - 1) / 2, (length - 1) / 2), angle, 1.0)
+    k = cv2.warpAffine(k, rot, (length, length))
+    return cv2.filter2D(img, -1, k / max(k.sum(), 1e-6))
+
+
 # --- datasets -------------------------------------------------------------------------
 
 SPLITS = {  # split -> (default seed, what its frames are drawn from)
     "train": (1, FrameOptions()),
     "test": (2, FrameOptions()),
     "heldout": (3, FrameOptions(drone_families=HELD_OUT_FAMILIES, backgrounds=HELD_OUT_BACKGROUNDS)),
+    # The generalisation test: its own drones (ducted), backgrounds (coast, mountains) and a
+    # quarter of empty frames (false detections per empty frame); nothing of it in training.
+    "unseen": (4, FrameOptions(drone_families=UNSEEN_FAMILIES,
+                               backgrounds=UNSEEN_BACKGROUNDS + HELD_OUT_BACKGROUNDS, p_empty=0.25)),
 }
 LABEL_COLUMNS = [
     "image",
@@ -356,7 +379,7 @@ def write_predator_dataset(
     progress: bool = True,
     chunks: list[list[dict]] | None = None,
 ) -> Path:
-    """Write ``count`` frames of ``split`` (train, test or heldout) into ``out_dir``:
+    """Write ``count`` frames of ``split`` (train, test, heldout or unseen) into ``out_dir``:
     ``images/*.jpg``, ``labels.csv`` (columns ``LABEL_COLUMNS``), ``coco.json`` and
     ``meta.json``; ``labels.csv`` and ``coco.json`` are written last, under partial names
     renamed when complete. ``chunks``: label rows already rendered by ``render_chunk``

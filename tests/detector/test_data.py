@@ -89,9 +89,11 @@ def test_options_are_validated():
 
 
 def test_held_out_split_shares_no_family_with_training():
-    train, held = SPLITS["train"][1], SPLITS["heldout"][1]
-    assert not set(train.drone_families) & set(held.drone_families)
-    assert not set(train.backgrounds) & set(held.backgrounds)
+    train = SPLITS["train"][1]
+    for name in ("heldout", "unseen"):
+        held = SPLITS[name][1]
+        assert not set(train.drone_families) & set(held.drone_families)
+        assert not set(train.backgrounds) & set(held.backgrounds)
     assert len({seed for seed, _ in SPLITS.values()}) == len(SPLITS)
 
 
