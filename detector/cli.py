@@ -9,11 +9,22 @@ from pathlib import Path
 
 
 def _detector_train(args: argparse.Namespace) -> int:
+    """``detector train``; with ``--sprites`` (which ``sim.cli`` adds, with the ``composites``
+    maker: this package does not import ``synth_data``) on domain-randomised composites beside
+    or instead of a rendered dataset."""
     from detector.train import TrainConfig, train
 
+    sprites = getattr(args, "sprites", None)
+    if args.data is None and not sprites:
+        raise ValueError("give a dataset folder, sprite banks (--sprites), or both")
+    randomised = getattr(args, "randomised", None)
+    if randomised is None:
+        randomised = 1.0 if args.data is None else 0.0
     cfg = TrainConfig(iterations=args.iterations, batch=args.batch, seed=args.seed, threads=args.threads,
-                      lr=args.lr)
-    path = train(args.data, args.out, cfg, progress=not args.quiet, resume=not args.restart, init=args.init)
+                      randomised=randomised if sprites else 0.0, lr=args.lr)
+    composites = args.composites(sprites, cfg.crop) if sprites else None
+    path = train(args.data, args.out, cfg, progress=not args.quiet, resume=not args.restart, init=args.init,
+                 composites=composites)
     print(f"wrote {path}")
     return 0
 

@@ -118,15 +118,10 @@ def operating_figures(labels: pd.DataFrame, preds: dict[int, tuple[np.ndarray, n
     for f in frames["frame"]:
         gt = boxes_of.get(int(f), np.zeros((0, 4)))
         boxes, scores = preds.get(int(f), (np.zeros((0, 4)), np.zeros(0)))
-        boxes = boxes[scores >= threshold]
-        used = np.zeros(len(gt), bool)
-        for b in boxes:
-            ious = np.where(used, -1.0, _iou(b, gt)) if len(gt) else np.zeros(0)
-            if len(ious) and ious.max() >= 0.5:
-                used[int(np.argmax(ious))] = True
-            else:
-                false += 1
-                empty_false += int(f) in empty
+        keep = scores >= threshold
+        hits, used = _matches(gt, boxes[keep], scores[keep], 0.5)
+        false += int((~hits).sum())
+        empty_false += int((~hits).sum()) if int(f) in empty else 0
         size = np.sqrt((gt[:, 2] - gt[:, 0]) * (gt[:, 3] - gt[:, 1]))
         found += list(used)
         found16 += list(used[size >= 16])
@@ -155,24 +150,34 @@ def average_precision(gt: list[np.ndarray], preds: list[tuple[np.ndarray, np.nda
         return float("nan")
     scores, hits = [], []
     for boxes, (pb, ps) in zip(gt, preds):
-        used = np.zeros(len(boxes), bool)
-        for k in np.argsort(-ps, kind="stable"):
-            hit = False
-            if len(boxes):
-                ious = np.where(used, -1.0, _iou(pb[k], boxes))
-                j = int(np.argmax(ious))
-                if ious[j] >= iou:
-                    used[j] = hit = True
-            scores.append(ps[k])
-            hits.append(hit)
-    if not hits:
+        scores.append(np.sort(ps)[::-1] if len(ps) else np.zeros(0))
+        hits.append(_matches(boxes, pb, ps, iou)[0])
+    scores, hits = np.concatenate(scores), np.concatenate(hits)
+    if not len(hits):
         return 0.0
-    order = np.argsort(-np.asarray(scores), kind="stable")
-    tp = np.cumsum(np.asarray(hits)[order])
+    order = np.argsort(-scores, kind="stable")
+    tp = np.cumsum(hits[order])
     recall = tp / total
     precision = tp / np.arange(1, len(tp) + 1)
     envelope = np.maximum.accumulate(precision[::-1])[::-1]
     return float(np.sum(np.diff(np.concatenate([[0.0], recall])) * envelope))
+
+
+def _matches(gt: np.ndarray, boxes: np.ndarray, scores: np.ndarray,
+             iou: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy matching of one image's detections to its ``(n,4)`` drones, best score first (as
+    COCO): per detection in that order whether it found a drone not found before at IoU >=
+    ``iou``, and per drone whether it was found."""
+    used = np.zeros(len(gt), bool)
+    order = np.argsort(-scores, kind="stable")
+    hits = np.zeros(len(order), bool)
+    for n, k in enumerate(order):
+        if len(gt):
+            ious = np.where(used, -1.0, _iou(boxes[k], gt))
+            j = int(np.argmax(ious))
+            if ious[j] >= iou:
+                used[j] = hits[n] = True
+    return hits, used
 
 
 def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:

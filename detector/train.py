@@ -139,8 +139,14 @@ def validation_set(sampler, count: int) -> tuple[Tensor, list[np.ndarray]]:
     """``count`` fixed crops of ``sampler`` and their boxes (the same for every checkpoint)."""
     rng = np.random.default_rng(VALIDATION_SEED)
     imgs, boxes = zip(*(sampler.sample(rng) for _ in range(count)))
-    x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255)
-    return x.contiguous(memory_format=torch.channels_last), list(boxes)
+    return _as_input(np.stack(imgs)), list(boxes)
+
+
+def _as_input(imgs: np.ndarray) -> Tensor:
+    """``(B,H,W,3)`` uint8 RGB crops as the network's input: float in [0, 1], NCHW shape, NHWC
+    in memory, as the model."""
+    x = torch.from_numpy(imgs).permute(0, 3, 1, 2).float().div_(255)
+    return x.contiguous(memory_format=torch.channels_last)
 
 
 def validate(model: CenterNet, val: tuple[Tensor, list[np.ndarray]], batch: int = 32) -> float:
@@ -275,9 +281,7 @@ class _Batches:
                 if k not in self.ahead:
                     self.ahead[k] = self.pool.submit(_worker_crops, self.seed, k, self.n)
             imgs, boxes = self.ahead.pop(iteration).result()
-        x = torch.from_numpy(imgs).permute(0, 3, 1, 2).float().div_(255)
-        x = x.contiguous(memory_format=torch.channels_last)  # NHWC in memory, as the model
-        return x, targets(boxes, self.sampler.crop)
+        return _as_input(imgs), targets(boxes, self.sampler.crop)
 
     def close(self) -> None:
         if self.pool is not None:
@@ -317,15 +321,14 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    randomised = composites
     rendered = CropSampler(data, cfg.crop, cfg.p_object_crop, cfg.scale) if data is not None else None
     if rendered is None:
-        sampler = randomised
-    elif randomised is None or cfg.randomised == 0:
+        sampler = composites
+    elif composites is None or cfg.randomised == 0:
         sampler = rendered
     else:
-        sampler = MixedSampler([rendered, randomised], [1 - cfg.randomised, cfg.randomised])
-    val = validation_set(randomised or rendered, cfg.validation) if cfg.validation else None
+        sampler = MixedSampler([rendered, composites], [1 - cfg.randomised, cfg.randomised])
+    val = validation_set(composites or rendered, cfg.validation) if cfg.validation else None
     model = CenterNet(model_config)
     earlier_s = 0.0
     if init is not None:
@@ -339,7 +342,7 @@ def train(
     start = 0
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.is_file():
-        state = torch.load(ckpt, weights_only=False)  # our own file: optimiser and RNG state
+        state = torch.load(ckpt, weights_only=False)  # our own file: optimiser and schedule state
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])

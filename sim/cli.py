@@ -57,22 +57,11 @@ def _detector_sprites(args: argparse.Namespace) -> int:
     return 0
 
 
-def _detector_train(args: argparse.Namespace) -> int:
-    """``detector train`` with domain-randomised composites (``--sprites``) beside or instead of
-    a rendered dataset."""
-    from detector.train import TrainConfig, train
+def _composites(banks: list[Path], crop: int):
+    """The sampler of crops composited from sprite banks that ``detector train --sprites`` uses."""
     from synth_data.randomise import CompositeSampler
 
-    randomised = args.randomised if args.randomised is not None else (1.0 if args.data is None else 0.0)
-    if args.data is None and not args.sprites:
-        raise ValueError("give a dataset folder, sprite banks (--sprites), or both")
-    cfg = TrainConfig(iterations=args.iterations, batch=args.batch, seed=args.seed, threads=args.threads,
-                      randomised=randomised if args.sprites else 0.0, lr=args.lr)
-    composites = CompositeSampler(args.sprites, cfg.crop) if args.sprites else None
-    path = train(args.data, args.out, cfg, progress=not args.quiet, resume=not args.restart, init=args.init,
-                 composites=composites)
-    print(f"wrote {path}")
-    return 0
+    return CompositeSampler(banks, crop)
 
 
 def _detector_calibrate(args: argparse.Namespace) -> int:
@@ -82,7 +71,7 @@ def _detector_calibrate(args: argparse.Namespace) -> int:
     from synth_data.predator import FrameOptions, PredatorFrameRenderer
     from synth_data.randomise import ComposeOptions, SpriteBank, compose
 
-    bank = SpriteBank([s for p in args.sprites for s in SpriteBank.load(p).sprites])
+    bank = SpriteBank.load_all(args.sprites)
     options = ComposeOptions(p_empty=1.0)
     rendered = PredatorFrameRenderer(options=FrameOptions(p_empty=1.0))  # the training backgrounds
 
@@ -244,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sprite banks: train on crops composited from them (domain randomisation)")
     q.add_argument("--randomised", type=float, default=None,
                    help="share of composited crops (default: 1 without a dataset, 0 without sprites)")
-    q.set_defaults(func=_detector_train)
+    q.set_defaults(composites=_composites)
     q = dsub.add_parser("calibrate", help="choose the weights' operating threshold",
                         description="Run the weights on frames without a drone (half composited "
                                     "from the sprites, half rendered over the training backgrounds) "

@@ -230,6 +230,13 @@ class SpriteBank:
                                   box=tuple(float(v) for v in boxes[k]), radius_px=float(radii[k]))
                            for k in range(len(boxes))])
 
+    @staticmethod
+    def load_all(paths: list[str | Path]) -> SpriteBank:
+        """One bank of the sprites of all the banks at ``paths``."""
+        if not paths:
+            raise ValueError("no sprite bank given")
+        return SpriteBank([s for p in paths for s in SpriteBank.load(p).sprites])
+
 
 # --- compositing ---------------------------------------------------------------------------
 
@@ -481,9 +488,7 @@ class CompositeSampler:
     RGB crop and its ``(n, 4)`` boxes (the sampler ``detector.train.train`` takes)."""
 
     def __init__(self, banks: list[str | Path], crop: int, options: ComposeOptions | None = None) -> None:
-        if not banks:
-            raise ValueError("no sprite bank given")
-        self.bank = SpriteBank([s for p in banks for s in SpriteBank.load(p).sprites])
+        self.bank = SpriteBank.load_all(banks)
         self.crop, self.options = crop, options or ComposeOptions()
         self.source = f"{len(self.bank)} sprites of {', '.join(str(p) for p in banks)}"
 
