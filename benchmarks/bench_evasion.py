@@ -5,14 +5,16 @@ six-MAV tables, the UVDAR sensor model for the four-MAV ones; ``--render`` adds 
 sensing for the four-MAV tables), the obstacle worlds, and the all-see tables with a faster
 predator (4.5 and 6 m/s against the MAVs' 2 m/s), each with the escape direction of (4.1)
 (``escape.lateral: null``) and with the lateral escape of ``controller.params.LateralParams``
-(``escape.lateral: {}``); everything else as shipped. Per row: the closest approach to the
-predator (the minimum over the runs and the mean of the per-run minima), t_r, MAV-MAV and
-MAV-predator contacts, and group splits (runs whose swarm fell into more than one group of
-r_B-connected MAVs; ``sim.metrics``). Seeds from 300 on: none of them is the study's (0-19),
-bench_escape's (200 on) or the scenarios' default.
+(``escape.lateral: {}``), and where the scenario ships the guard (``EscapeParams.guard``) the
+lateral escape with the thesis' trigger (4.4.1) as well; everything else as shipped. Per row:
+the closest approach to the predator (the minimum over the runs and the mean of the per-run
+minima), t_r, MAV-MAV and MAV-predator contacts, and group splits (runs whose swarm fell into
+more than one group of r_B-connected MAVs; ``sim.metrics``). Seeds from 300 on: none of them
+is the study's (0-19), bench_escape's (200 on) or the scenarios' default.
 
 Run: ``python benchmarks/bench_evasion.py [--quick] [--seeds 20] [--render [--render-seeds N]] [--out FILE]``
-(``--no-render`` keeps the render rows of an existing ``--out``: the runs that take most of its time.)
+(``--no-render`` keeps the render rows of an existing ``--out``: the runs that take most of its time;
+``--rerun-render A,B`` runs those of scenarios A and B again.)
 """
 
 from __future__ import annotations
@@ -40,7 +42,16 @@ TABLES = [  # (table, scenario)
 WORLDS = ["obstacles-states-house", "obstacles-states-forest", "obstacles-uvdar-house",
           "obstacles-uvdar-forest"]
 FAST = [("5.2", "six-states-all-nocomm"), ("5.6", "four-uvdar-all-nocomm")]
-VARIANTS = {"(4.1)": None, "lateral": {}}
+VARIANTS = {"(4.1)": {"lateral": None}, "lateral": {"lateral": {}}}  # escape settings over the shipped
+# Where the scenario ships the guard (EscapeParams.guard), the lateral escape with (4.4.1)'s trigger too.
+GUARDLESS = {"lateral, (4.4.1)": {"lateral": {}, "guard": None}}
+
+
+def variants(scenario: str) -> dict[str, dict]:
+    """The rows' escape settings for ``scenario``."""
+    data = yaml.safe_load((BUILTIN_DIR / f"{scenario}.yaml").read_text())
+    guarded = ((data.get("params_override") or {}).get("escape") or {}).get("guard") is not None
+    return {**VARIANTS, **(GUARDLESS if guarded else {})}
 
 
 def _model(scenario: str) -> str | None:
@@ -49,10 +60,10 @@ def _model(scenario: str) -> str | None:
 
 
 def one_run(job: tuple) -> dict:
-    scenario, lateral, sensing, speed, seed = job
+    scenario, escape, sensing, speed, seed = job
     data = yaml.safe_load((BUILTIN_DIR / f"{scenario}.yaml").read_text())
     over = data.setdefault("params_override", {})
-    over["escape"] = {**(over.get("escape") or {}), "lateral": lateral}
+    over["escape"] = {**(over.get("escape") or {}), **escape}
     if sensing is not None:
         data["sensing"] = sensing
     if speed is not None:
@@ -95,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="seeds of the render rows (default --seeds)")
     ap.add_argument("--no-render", action="store_true",
                     help="skip the render runs and keep the render rows of an existing --out")
+    ap.add_argument("--rerun-render", default="",
+                    help="with --no-render: comma-separated scenarios whose render rows are run again")
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_evasion.json")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
@@ -105,18 +118,20 @@ def main(argv: list[str] | None = None) -> int:
         import json
 
         old = json.loads(args.out.read_text())
-        kept = {(r["case"], r["variant"]): r for r in old["rows"] if r["sensing"] == "render"}
+        rerun = set(filter(None, args.rerun_render.split(",")))
+        kept = {(r["case"], r["variant"]): r for r in old["rows"]
+                if r["sensing"] == "render" and r["scenario"] not in rerun}
         args.render, args.render_seeds = bool(kept), old["render_seeds"]
     start = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
         for label, scenario, sensing, speed in cases(args.render):
             if (label, "(4.1)") in kept:
-                rows += [kept[(label, v)] for v in VARIANTS]
+                rows += [kept[(label, v)] for v in variants(scenario)]
                 continue
             n = args.render_seeds if sensing == "render" and args.render_seeds else args.seeds
-            for variant, lateral in VARIANTS.items():
-                jobs = [(scenario, lateral, sensing, speed, s) for s in range(SEEDS_FROM, SEEDS_FROM + n)]
+            for variant, escape in variants(scenario).items():
+                jobs = [(scenario, escape, sensing, speed, s) for s in range(SEEDS_FROM, SEEDS_FROM + n)]
                 runs = list(pool.map(one_run, jobs))
                 row = {"case": label, "scenario": scenario, "sensing": sensing or "states",
                        "predator_speed": speed, "variant": variant, **summarise(runs)}

@@ -170,10 +170,10 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
 # Overrides that fly the thesis' controller and rig in the 4-MAV UVDAR scenarios, which add the
 # braking term (controller.params.BrakingParams), Kalman-filtered neighbour velocities and a
 # third fisheye facing back.
-# The escape direction of (4.1): the shipped escape scenarios fly the lateral escape
-# (controller.params.LateralParams). The render-sensing runs fly (4.1) (bench_evasion.py compares
-# the two directions under render sensing too).
-THESIS_DIRECTION = (("params_override.escape.lateral", None),)
+# The thesis' escape: the shipped escape scenarios fly the lateral escape
+# (controller.params.LateralParams), and Tables 5.7 and A.1 the guard (EscapeParams.guard). The
+# render-sensing runs fly (4.1) and (4.4.1) (bench_evasion.py compares them under render sensing too).
+THESIS_DIRECTION = (("params_override.escape.lateral", None), ("params_override.escape.guard", None))
 THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-right")) + THESIS_DIRECTION
 THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 

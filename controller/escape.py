@@ -281,8 +281,12 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
                    active_by_message=False, last_predators=last_predators, change=change, t_previous=t,
                    alarm=None, history=history)
 
-    # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode.
-    if np.any(dist < esc.d_e1):
+    # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode; beyond the
+    # thesis (EscapeParams.guard), also one within d_E2 that is near a neighbour.
+    nb = obs.neighbours
+    if np.any(dist < esc.d_e1) or (esc.guard is not None and evasion.guarding(
+            obs.predators[None], (dist < esc.d_e2)[None], nb.rel_pos[None],
+            forces.neighbourhood(nb.rel_pos, params.r_b, _k(params))[None], esc.guard)[0]):
         return replace(base, mode=EscapeMode.ACTIVE), seen + own_pos
     # 4.4.3: an Active agent stays Active while it sees the predator within d_E2, and
     # for t_nd after it lost sight of it (escaping from where it last saw it).
@@ -323,7 +327,6 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     if showing.any():
         alarm = None
         if esc.alarm is not None:  # beyond the thesis (AlarmParams): with Tmr
-            nb = obs.neighbours
             alarm = evasion.alarm_start(memory.alarm or evasion.Alarm.empty(1), own_pos[None],
                                         nb.rel_pos[None], np.ones((1, len(nb)), bool), showing[None],
                                         np.array([True]), t)

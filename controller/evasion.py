@@ -7,6 +7,8 @@ module holds their parts, vectorised over any batch of agents so that the single
 - ``PredatorTrack`` / ``track_step``: per agent, a constant-velocity Kalman filter of the
   predator's world position, fed with the nearest predator the agent sees (or, with
   communication, the nearest one reported to it), which gives the predator's velocity;
+- ``guarding``: whether a predator an agent sees threatens one of its neighbours
+  (``EscapeParams.guard``);
 - ``escape_directions``: the unit direction that replaces (4.1)'s ``-p/||p||``;
 - ``commit``: the side of the predator's line each Active agent has taken
   (``LateralParams.commit_margin``);
@@ -113,6 +115,16 @@ def observe(track: PredatorTrack | None, position: Vec, seen: Vec, seen_mask: Ma
     z = np.where(has[:, None], own, rep) + position
     return track_step(track if track is not None else PredatorTrack.empty(len(position)), z, has | has_rep,
                       t, params)
+
+
+def guarding(predators: Vec, predator_mask: Mask, nbr_rel: Vec, near: Mask, distance: float) -> Mask:
+    """Per agent ``(N,)``: a predator it sees (``predators`` ``(N,P,3)`` relative to it,
+    ``predator_mask``) is within ``distance`` of a neighbour that counts (``nbr_rel``
+    ``(N,K,3)``, ``near``), by the agent's own estimates of both (``EscapeParams.guard``)."""
+    if predators.shape[1] == 0 or nbr_rel.shape[1] == 0:
+        return np.zeros(len(predators), dtype=bool)
+    gap = forces.norm(predators[:, :, None, :] - nbr_rel[:, None, :, :])  # (N,P,K)
+    return np.any(predator_mask[:, :, None] & near[:, None, :] & (gap < distance), axis=(1, 2))
 
 
 def nearest(rel: Vec, mask: Mask) -> tuple[Vec, Mask]:

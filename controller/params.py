@@ -310,6 +310,12 @@ class EscapeParams:
     # Beyond the thesis: Passive agents flee from the predator they infer (AlarmParams). None:
     # the thesis' Passive mode.
     alarm: AlarmParams | None = None
+    # m; beyond the thesis: an agent that sees the predator within d_E2 turns Active as well
+    # when the predator is within this distance of a neighbour it localises within r_B (it
+    # stands guard for its group; controller.evasion.guarding). Where one MAV sees the
+    # predator and it is the one farthest from it, (4.4.1) alone makes it Active when the
+    # predator is already among the others (Tables 5.7, A.1). None: (4.4.1) only.
+    guard: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
@@ -320,6 +326,8 @@ class EscapeParams:
         _check_positive(self, "k_e", "d_e1", "d_e2", "t_nd", "t_esc")
         if self.delta_th is not None:
             _check_positive(self, "delta_th")
+        if self.guard is not None:
+            _check_positive(self, "guard")
         if self.passive_trigger is PassiveTrigger.VELOCITY and self.delta_th is None:
             raise ValueError("EscapeParams.delta_th is required when passive_trigger is 'velocity'")
 

@@ -320,7 +320,10 @@ class SwarmController:
                 out_mask[sel, :w] = src.mask[sel]
             decided |= sel
 
-        assign(np.any(dist < esc.d_e1, axis=1), ACTIVE, seen_p)  # 4.4.1
+        trigger = np.any(dist < esc.d_e1, axis=1)  # 4.4.1
+        if esc.guard is not None:  # beyond the thesis: a predator near a neighbour (EscapeParams.guard)
+            trigger |= evasion.guarding(obs.predators.values, seen, obs.nbr_rel, self.near(obs), esc.guard)
+        assign(trigger, ACTIVE, seen_p)
         own_active = (mem.mode == ACTIVE) & ~mem.active_by_message
         assign(own_active & any_seen, ACTIVE, seen_p)  # 4.4.3, still in sight within d_E2
         assign(own_active & ~any_pred & (t - mem.t_last_detection <= esc.t_nd), ACTIVE, last_p)

@@ -39,10 +39,16 @@ tracking: kalman
 # Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
 # the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
 # along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
+# Beyond the thesis: the MAV that sees the predator turns Active when the predator is within
+# d_E1 of a neighbour it localises, not only of itself (EscapeParams.guard), and so reports it to
+# the others while it is still about d_E1 from them: here it is the corner farthest from the
+# predator, which by (4.4.1) alone turns Active when the predator is about 5 m from the others.
+# `escape: {guard: null}` is (4.4.1).
 params_override:
   braking: {}
   escape:
     lateral: {}
+    guard: 10.0
 # Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side
 # fisheyes leave a 13 deg wedge ahead and behind where neither images a MAV: a head-on pass
 # inside it met at 0.6 m in render sensing (A.1 seed 5; benchmarks/discussion.md).

@@ -283,3 +283,38 @@ def test_alarm_parameters_are_checked():
     for name in ("lead", "speed", "following"):
         with pytest.raises(ValueError, match=name):
             AlarmParams(**{name: -1.0})
+
+
+def _guard_step(params, neighbour, predator):
+    agent = EscapeController(0, params, communication=True)
+    nb = Neighbours(np.array([1]), np.array([neighbour], float), np.zeros((1, 3)))
+    return agent.step(AgentState([0.0, 0.0, 5.0], [0.0, 0.0, 0.0]), nb, np.array([predator], float),
+                      np.zeros((0, 3)), [], 0.0)
+
+
+def test_the_guard_turns_active_on_a_predator_near_a_neighbour():
+    thesis = SwarmParams.preset("gazebo-4-uvdar")  # d_E1 10 m, d_E2 15 m, r_B 10 m
+    guard = SwarmParams.from_dict({"escape": {"guard": 10.0}}, base=thesis)
+    # The predator 13 m ahead of the agent (beyond d_E1), 7 m from the neighbour 6 m ahead.
+    ahead = ([6.0, 0.0, 0.0], [13.0, 0.0, 0.0])
+    assert _guard_step(thesis, *ahead).mode.value == "normal"  # (4.4.1): beyond d_E1 of itself
+    d = _guard_step(guard, *ahead)
+    assert d.mode.value == "active"
+    np.testing.assert_allclose(d.predators, [[13.0, 0.0, 5.0]])  # what it reports and flees
+    # Not when the predator is beyond the guard distance of every neighbour, nor when it is
+    # beyond d_E2 of the agent (not seen to escape from), nor for a neighbour beyond r_B.
+    assert _guard_step(guard, [-6.0, 0.0, 0.0], [13.0, 0.0, 0.0]).mode.value == "normal"
+    assert _guard_step(guard, [9.0, 0.0, 0.0], [16.0, 0.0, 0.0]).mode.value == "normal"
+    assert _guard_step(guard, [10.5, 0.0, 0.0], [14.0, 0.0, 0.0]).mode.value == "normal"
+
+
+def test_guarding_is_per_agent_over_predators_and_neighbours():
+    pred = np.array([[[12.0, 0.0, 0.0]], [[0.0, 12.0, 0.0]], [[12.0, 0.0, 0.0]]])
+    nbr = np.array([[[5.0, 0.0, 0.0], [0.0, -5.0, 0.0]]] * 3)
+    near = np.array([[True, True], [True, True], [False, True]])
+    got = evasion.guarding(pred, np.ones((3, 1), bool), nbr, near, 8.0)
+    np.testing.assert_array_equal(got, [True, False, False])  # 7 m, 13 m, the near one left out
+    assert not evasion.guarding(pred, np.zeros((3, 1), bool), nbr, near, 8.0).any()
+    assert evasion.guarding(np.zeros((2, 0, 3)), np.zeros((2, 0), bool), nbr[:2], near[:2], 8.0).shape == (2,)
+    with pytest.raises(ValueError, match="guard"):
+        SwarmParams.from_dict({"escape": {"guard": 0.0}}, base=SwarmParams.preset("gazebo-4-uvdar"))

@@ -40,7 +40,8 @@ def random_inputs(rng, k, pos, vel):
                                     "gazebo-4-uvdar+topological", "swarm-states", "swarm-uvdar-level+level",
                                     "obstacles-4-uvdar+level", "gazebo-6-states+commit",
                                     "gazebo-6-states+alarm", "gazebo-4-uvdar+alarm",
-                                    "gazebo-6-states+predict", "swarm-states+predict"])
+                                    "gazebo-6-states+predict", "swarm-states+predict", "gazebo-4-uvdar+guard",
+                                    "gazebo-6-states+guard"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -62,6 +63,8 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         predict = {"passive_trigger": "change",  # states one or two steps late
                    "change": {"predict": {"latency": 1 + seed % 2}, "drift": 0.2, "threshold": 0.01}}
         params = SwarmParams.from_dict({"escape": predict}, base=params)
+    if slide == "guard":  # beyond the thesis: a predator near a neighbour makes the agent Active
+        params = SwarmParams.from_dict({"escape": {"guard": 8.0, "lateral": {}}}, base=params)
     if slide == "commit":  # beyond the thesis: the lateral escape keeps the side it has taken
         params = SwarmParams.from_dict({"escape": {"lateral": {"commit_margin": 1.0}}}, base=params)
     if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged
