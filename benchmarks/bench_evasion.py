@@ -5,12 +5,13 @@ six-MAV tables, the UVDAR sensor model for the four-MAV ones; ``--render`` adds 
 sensing for the four-MAV tables), the obstacle worlds, and the all-see tables with a faster
 predator (4.5 and 6 m/s against the MAVs' 2 m/s), each with the escape direction of (4.1)
 (``escape.lateral: null``) and with the lateral escape of ``controller.params.LateralParams``
-(``escape.lateral: {}``), and where the scenario ships the guard (``EscapeParams.guard``) the
-lateral escape with the thesis' trigger (4.4.1) as well; everything else as shipped. Per row:
-the closest approach to the predator (the minimum over the runs and the mean of the per-run
-minima), t_r, MAV-MAV and MAV-predator contacts, and group splits (runs whose swarm fell into
-more than one group of r_B-connected MAVs; ``sim.metrics``). Seeds from 300 on: none of them
-is the study's (0-19), bench_escape's (200 on) or the scenarios' default.
+(``escape.lateral: {}``), and where the scenario ships the guard (``EscapeParams.guard``, with
+``min_gain``) the lateral escape with the thesis' trigger (4.4.1) and gain (4.2) as well;
+everything else as shipped. Per row: the closest approach to the predator (the minimum over
+the runs and the mean of the per-run minima), t_r, MAV-MAV and MAV-predator contacts, and
+group splits (runs whose swarm fell into more than one group of r_B-connected MAVs;
+``sim.metrics``). Seeds from 300 on: none of them is the study's (0-19), bench_escape's (200
+on) or the scenarios' default.
 
 Run: ``python benchmarks/bench_evasion.py [--quick] [--seeds 20] [--render [--render-seeds N]] [--out FILE]``
 (``--no-render`` keeps the render rows of an existing ``--out``: the runs that take most of its time;
@@ -43,8 +44,9 @@ WORLDS = ["obstacles-states-house", "obstacles-states-forest", "obstacles-uvdar-
           "obstacles-uvdar-forest"]
 FAST = [("5.2", "six-states-all-nocomm"), ("5.6", "four-uvdar-all-nocomm")]
 VARIANTS = {"(4.1)": {"lateral": None}, "lateral": {"lateral": {}}}  # escape settings over the shipped
-# Where the scenario ships the guard (EscapeParams.guard), the lateral escape with (4.4.1)'s trigger too.
-GUARDLESS = {"lateral, (4.4.1)": {"lateral": {}, "guard": None}}
+# Where the scenario ships the guard (EscapeParams.guard, with the gain floor min_gain), the lateral
+# escape with the thesis' trigger (4.4.1) and gain (4.2) too.
+GUARDLESS = {"lateral, (4.4.1), (4.2)": {"lateral": {}, "guard": None, "min_gain": None}}
 
 
 def variants(scenario: str) -> dict[str, dict]:

@@ -316,14 +316,15 @@ def _evasion_headline(rows: list[dict]) -> list[str]:
                     f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(lat)} rows"
                     + (f" ({', '.join(splits)})" if splits else ""), not slower and not splits,
                     "bench_evasion"))
-    trigger = {r["case"]: r for r in rows if r["variant"] == "lateral, (4.4.1)"}
+    trigger = {r["case"]: r for r in rows if r["variant"] == "lateral, (4.4.1), (4.2)"}
     if trigger:
         guarded = [r for r in lat if r["case"] in trigger]
         slower = [r["case"] for r in guarded if r["t_r_mean"] is not None
                   and trigger[r["case"]]["t_r_mean"] is not None
                   and r["t_r_mean"] > trigger[r["case"]]["t_r_mean"] + 0.05]
         splits = [r["case"] for r in guarded if r["splits"] > trigger[r["case"]]["splits"]]
-        out.append(_row("t_r and group splits, the guard against (4.4.1), where shipped",
+        out.append(_row("t_r and group splits, the guard and gain floor against (4.4.1), (4.2), "
+                        "where shipped",
                         "no worse in any row",
                         f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(guarded)} rows"
                         + (f" ({', '.join(slower + splits)})" if slower or splits else ""),
@@ -340,8 +341,9 @@ def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
         "tables, the UVDAR sensor model for the four-MAV ones, and render sensing), the obstacle worlds "
         "and the all-see tables with a faster predator, each with (4.1) (`escape.lateral: null`) and the "
         "lateral escape (`escape.lateral: {}`, `controller.params.LateralParams`), and where the scenario "
-        "ships the guard (`escape.guard`, `controller.params.EscapeParams`) the lateral escape with the "
-        "thesis' trigger (4.4.1) as well (`escape.guard: null`), all else as shipped. "
+        "ships the guard and the gain floor (`escape.guard`, `escape.min_gain`, "
+        "`controller.params.EscapeParams`) the lateral escape with the thesis' trigger (4.4.1) and gain "
+        "(4.2) as well (`escape: {guard: null, min_gain: null}`), all else as shipped. "
         "Closest: each run's closest approach of any MAV to the predator, the minimum over the runs and "
         "the mean; contacts and splits count runs (splits: more than one group of r_B-linked MAVs).",
         "",
@@ -464,7 +466,8 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                 "",
                 f"The 4-MAV UVDAR tables again with full render sensing in the loop (their default: "
                 f"rendered UV frames decoded by the pipeline at 60 Hz) and the thesis' escape, the "
-                f"direction of (4.1) and the trigger (4.4.1) (`escape: {{lateral: null, guard: null}}`; "
+                f"direction of (4.1), the trigger (4.4.1) and the gain (4.2) "
+                f"(`escape: {{lateral: null, guard: null, min_gain: null}}`; "
                 f"the section on the escape direction has both under render sensing), over "
                 f"{len(study['chapter5_render_seeds'])} seeds:",
                 "",

@@ -187,9 +187,13 @@ def obstacle(rel_points: ArrayLike, velocity: ArrayLike, p: ObstacleParams,
 
 
 def escape_gain(distance: ArrayLike, p: EscapeForceParams) -> Vec:
-    """epsilon_p of the Escape force (4.2) for predator distances (m)."""
+    """epsilon_p of the Escape force (4.2) for predator distances (m); with ``p.min_gain``
+    (beyond the thesis) at least that within d_E2."""
     p2 = _shifted_distance(np.asarray(distance, dtype=np.float64), p.l, p.l_min)  # (4.3)
-    return _inverse_sqrt_gain(p.k_e, p2, p.d_e2)  # (4.2)
+    gain = _inverse_sqrt_gain(p.k_e, p2, p.d_e2)  # (4.2)
+    if p.min_gain is not None:
+        gain = np.where(p2 < p.d_e2, np.maximum(gain, p.min_gain), gain)
+    return gain
 
 
 def escape(rel_predators: ArrayLike, p: EscapeForceParams, directions: Vec | None = None) -> Vec:

@@ -101,9 +101,12 @@ class EscapeForceParams:
     d_e2: float  # m, beyond it no force
     l: float = 1.0  # m  # noqa: E741
     l_min: float = 1e-4  # m
+    min_gain: float | None = None  # m/s^2, EscapeParams.min_gain (beyond the thesis)
 
     def __post_init__(self) -> None:
         _check_positive(self, "k_e", "d_e2", "l", "l_min")
+        if self.min_gain is not None:
+            _check_positive(self, "min_gain")
 
 
 @dataclass(frozen=True)
@@ -316,6 +319,11 @@ class EscapeParams:
     # predator and it is the one farthest from it, (4.4.1) alone makes it Active when the
     # predator is already among the others (Tables 5.7, A.1). None: (4.4.1) only.
     guard: float | None = None
+    # m/s^2; beyond the thesis: the gain epsilon_p of the Escape force (4.2) is at least this
+    # within d_E2. (4.2) falls to zero towards d_E2, so that an agent Active at 8-15 m from the
+    # predator (by the guard, or by a message) barely moves: 0.6 m/s^2 at 8 m, 0.15 at 13 m (k_E 5).
+    # None: (4.2).
+    min_gain: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "passive_trigger", PassiveTrigger(self.passive_trigger))
@@ -328,13 +336,15 @@ class EscapeParams:
             _check_positive(self, "delta_th")
         if self.guard is not None:
             _check_positive(self, "guard")
+        if self.min_gain is not None:
+            _check_positive(self, "min_gain")
         if self.passive_trigger is PassiveTrigger.VELOCITY and self.delta_th is None:
             raise ValueError("EscapeParams.delta_th is required when passive_trigger is 'velocity'")
 
     @property
     def force(self) -> EscapeForceParams:
         """The parameters of the Escape force (4.1)-(4.3)."""
-        return EscapeForceParams(k_e=self.k_e, d_e2=self.d_e2)
+        return EscapeForceParams(k_e=self.k_e, d_e2=self.d_e2, min_gain=self.min_gain)
 
 
 @dataclass(frozen=True)

@@ -43,11 +43,15 @@ tracking: kalman
 # the others while it is still about d_E1 from them: here it is the corner farthest from the
 # predator, which by (4.4.1) alone turns Active when the predator is about 5 m from the others.
 # `escape: {guard: null}` is (4.4.1).
+# Beyond the thesis: the Escape force at least 1 m/s^2 within d_E2 (EscapeParams.min_gain): (4.2)
+# falls to zero towards d_E2, and the MAVs Active by the guard or by its message, 8-15 m from the
+# predator, would barely move. `escape: {min_gain: null}` is (4.2).
 params_override:
   braking: {}
   escape:
     lateral: {}
     guard: 10.0
+    min_gain: 1.0
 # Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side
 # fisheyes leave a 13 deg wedge ahead and behind where neither images a MAV: a head-on pass
 # inside it met at 0.6 m in render sensing (A.1 seed 5; benchmarks/discussion.md).

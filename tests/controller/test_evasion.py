@@ -318,3 +318,5 @@ def test_guarding_is_per_agent_over_predators_and_neighbours():
     assert evasion.guarding(np.zeros((2, 0, 3)), np.zeros((2, 0), bool), nbr[:2], near[:2], 8.0).shape == (2,)
     with pytest.raises(ValueError, match="guard"):
         SwarmParams.from_dict({"escape": {"guard": 0.0}}, base=SwarmParams.preset("gazebo-4-uvdar"))
+    with pytest.raises(ValueError, match="min_gain"):
+        SwarmParams.from_dict({"escape": {"min_gain": -1.0}}, base=SwarmParams.preset("gazebo-4-uvdar"))

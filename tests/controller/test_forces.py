@@ -275,3 +275,14 @@ def test_level_flight_cancels_the_vertical_terms_but_the_obstacles():
     np.testing.assert_allclose(vertical, obstacle[:, 2] + 1.5 * (z_ref - z) - 2.0 * v_z)  # hold + obstacle
     with pytest.raises(ValueError, match="k_z"):
         LevelParams(k_z=0.0)
+
+
+def test_the_escape_gain_floor_holds_within_d_e2_only():
+    floor = EscapeForceParams(k_e=7.0, d_e2=15.0, min_gain=1.0)  # beyond the thesis (min_gain)
+    d = np.array([2.0, 6.0, 12.0, 15.5, 16.0, 30.0])  # (4.3): p2 = d - 1, so 15.5 is inside d_E2
+    thesis, floored = forces.escape_gain(d, ESC), forces.escape_gain(d, floor)
+    np.testing.assert_allclose(floored[:2], thesis[:2])  # (4.2) is stronger there
+    assert thesis[2] < 1.0 and floored[2] == 1.0 and floored[3] == 1.0
+    np.testing.assert_array_equal(floored[4:], 0.0)  # p2 >= d_E2: no force, as (4.2)
+    with pytest.raises(ValueError, match="min_gain"):
+        EscapeForceParams(k_e=7.0, d_e2=15.0, min_gain=0.0)

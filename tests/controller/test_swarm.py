@@ -63,8 +63,10 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         predict = {"passive_trigger": "change",  # states one or two steps late
                    "change": {"predict": {"latency": 1 + seed % 2}, "drift": 0.2, "threshold": 0.01}}
         params = SwarmParams.from_dict({"escape": predict}, base=params)
-    if slide == "guard":  # beyond the thesis: a predator near a neighbour makes the agent Active
-        params = SwarmParams.from_dict({"escape": {"guard": 8.0, "lateral": {}}}, base=params)
+    if slide == "guard":  # beyond the thesis: a predator near a neighbour makes the agent Active;
+        # the Escape force at least min_gain within d_E2
+        guard = {"guard": 8.0, "lateral": {}, "min_gain": 1.0}
+        params = SwarmParams.from_dict({"escape": guard}, base=params)
     if slide == "commit":  # beyond the thesis: the lateral escape keeps the side it has taken
         params = SwarmParams.from_dict({"escape": {"lateral": {"commit_margin": 1.0}}}, base=params)
     if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged
