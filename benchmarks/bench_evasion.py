@@ -31,7 +31,7 @@ from _common import RESULTS, save_figure, write_result
 
 from sim.engine import Simulation
 from sim.metrics import compute
-from sim.scenario import BUILTIN_DIR, parse
+from sim.scenario import BUILTIN_DIR, load_sim_scenario, parse
 
 SEEDS_FROM = 300
 TABLES = [  # (table, scenario)
@@ -51,8 +51,7 @@ GUARDLESS = {"lateral, (4.4.1), (4.2)": {"lateral": {}, "guard": None, "min_gain
 
 def variants(scenario: str) -> dict[str, dict]:
     """The rows' escape settings for ``scenario``."""
-    data = yaml.safe_load((BUILTIN_DIR / f"{scenario}.yaml").read_text())
-    guarded = ((data.get("params_override") or {}).get("escape") or {}).get("guard") is not None
+    guarded = load_sim_scenario(scenario).params.escape.guard is not None
     return {**VARIANTS, **(GUARDLESS if guarded else {})}
 
 

@@ -307,29 +307,25 @@ def _evasion_headline(rows: list[dict]) -> list[str]:
                     contacts == 0, "bench_evasion"))
     thesis = {r["case"]: r for r in rows if r["variant"] == "(4.1)"}
     lat = [r for r in rows if r["variant"] == "lateral" and ship[r["scenario"]] == "lateral"]
-    slower = [r["case"] for r in lat if r["t_r_mean"] is not None
-              and thesis[r["case"]]["t_r_mean"] is not None
-              and r["t_r_mean"] > thesis[r["case"]]["t_r_mean"] + 0.05]
-    splits = [r["case"] for r in lat if r["splits"] > thesis[r["case"]]["splits"]]
-    out.append(_row("t_r and group splits, lateral escape against (4.1), where shipped",
-                    "no worse in any row",
-                    f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(lat)} rows"
-                    + (f" ({', '.join(splits)})" if splits else ""), not slower and not splits,
-                    "bench_evasion"))
+    out.append(_no_worse_row("lateral escape against (4.1)", lat, thesis))
     trigger = {r["case"]: r for r in rows if r["variant"] == "lateral, (4.4.1), (4.2)"}
     if trigger:
-        guarded = [r for r in lat if r["case"] in trigger]
-        slower = [r["case"] for r in guarded if r["t_r_mean"] is not None
-                  and trigger[r["case"]]["t_r_mean"] is not None
-                  and r["t_r_mean"] > trigger[r["case"]]["t_r_mean"] + 0.05]
-        splits = [r["case"] for r in guarded if r["splits"] > trigger[r["case"]]["splits"]]
-        out.append(_row("t_r and group splits, the guard and gain floor against (4.4.1), (4.2), "
-                        "where shipped",
-                        "no worse in any row",
-                        f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(guarded)} rows"
-                        + (f" ({', '.join(slower + splits)})" if slower or splits else ""),
-                        not slower and not splits, "bench_evasion"))
+        out.append(_no_worse_row("the guard and gain floor against (4.4.1), (4.2)",
+                                 [r for r in lat if r["case"] in trigger], trigger))
     return out
+
+
+def _no_worse_row(what: str, rows: list[dict], baseline: dict[str, dict]) -> str:
+    """The headline row: t_r (by more than 0.05 s) and group splits of ``rows`` against the
+    ``baseline`` row of the same case."""
+    slower = [r["case"] for r in rows if r["t_r_mean"] is not None
+              and baseline[r["case"]]["t_r_mean"] is not None
+              and r["t_r_mean"] > baseline[r["case"]]["t_r_mean"] + 0.05]
+    splits = [r["case"] for r in rows if r["splits"] > baseline[r["case"]]["splits"]]
+    return _row(f"t_r and group splits, {what}, where shipped", "no worse in any row",
+                f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(rows)} rows"
+                + (f" ({', '.join(slower + splits)})" if slower or splits else ""),
+                not slower and not splits, "bench_evasion")
 
 
 def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
