@@ -7,7 +7,9 @@ predator (4.5 and 6 m/s against the MAVs' 2 m/s), each with the escape direction
 (``escape.lateral: null``) and with the lateral escape of ``controller.params.LateralParams``
 (``escape.lateral: {}``), and where the scenario ships the guard (``EscapeParams.guard``, with
 ``min_gain``) the lateral escape with the thesis' trigger (4.4.1) and gain (4.2) as well;
-everything else as shipped. Per row: the closest approach to the predator (the minimum over
+where it ships the fountain (``controller.params.FountainParams``), the rows (4.1) and lateral
+without it, and the fountain as shipped against the thesis' escape ((4.1), (4.4.1), (4.2), no
+fountain); everything else as shipped. Per row: the closest approach to the predator (the minimum over
 the runs and the mean of the per-run minima), t_r, MAV-MAV and MAV-predator contacts, and
 group splits (runs whose swarm fell into more than one group of r_B-connected MAVs;
 ``sim.metrics``). Seeds from 300 on: none of them is the study's (0-19), bench_escape's (200
@@ -43,16 +45,23 @@ TABLES = [  # (table, scenario)
 WORLDS = ["obstacles-states-house", "obstacles-states-forest", "obstacles-uvdar-house",
           "obstacles-uvdar-forest"]
 FAST = [("5.2", "six-states-all-nocomm"), ("5.6", "four-uvdar-all-nocomm")]
-VARIANTS = {"(4.1)": {"lateral": None}, "lateral": {"lateral": {}}}  # escape settings over the shipped
+# escape settings over the shipped ones
+VARIANTS = {"(4.1)": {"lateral": None, "fountain": None}, "lateral": {"lateral": {}, "fountain": None}}
 # Where the scenario ships the guard (EscapeParams.guard, with the gain floor min_gain), the lateral
 # escape with the thesis' trigger (4.4.1) and gain (4.2) too.
 GUARDLESS = {"lateral, (4.4.1), (4.2)": {"lateral": {}, "guard": None, "min_gain": None}}
+# Where it ships the fountain (FountainParams, with the guard), the fountain as shipped and the
+# thesis' escape.
+FOUNTAIN = {"fountain": {},
+            "(4.1), (4.4.1)": {"lateral": None, "fountain": None, "guard": None, "min_gain": None}}
 
 
 def variants(scenario: str) -> dict[str, dict]:
     """The rows' escape settings for ``scenario``."""
-    guarded = load_sim_scenario(scenario).params.escape.guard is not None
-    return {**VARIANTS, **(GUARDLESS if guarded else {})}
+    esc = load_sim_scenario(scenario).params.escape
+    if esc.fountain is not None:
+        return {**VARIANTS, **FOUNTAIN}
+    return {**VARIANTS, **(GUARDLESS if esc.guard is not None else {})}
 
 
 def _model(scenario: str) -> str | None:
@@ -155,13 +164,17 @@ def _plot(rows: list[dict], path: Path) -> None:
     labels = list(dict.fromkeys(r["case"] for r in rows))
     fig, ax = plt.subplots(figsize=(8, 0.32 * len(labels) + 1.2))
     y = np.arange(len(labels))
-    for k, (variant, colour) in enumerate((("(4.1)", "tab:grey"), ("lateral", "tab:blue"))):
+    for k, (variant, colour) in enumerate((("(4.1)", "tab:grey"), ("lateral", "tab:blue"),
+                                           ("fountain", "tab:green"))):
         sel = {r["case"]: r for r in rows if r["variant"] == variant}
-        mean = [sel[c]["closest_mean"] for c in labels]
-        low = [sel[c]["closest_min"] for c in labels]
-        ax.barh(y + (k - 0.5) * 0.38, mean, height=0.36, color=colour,
+        at = [i for i, c in enumerate(labels) if c in sel]
+        if not at:
+            continue
+        mean = [sel[labels[i]]["closest_mean"] for i in at]
+        low = [sel[labels[i]]["closest_min"] for i in at]
+        ax.barh(y[at] + (k - 1) * 0.27, mean, height=0.26, color=colour,
                 label=f"{variant}: mean of the run minima")
-        ax.plot(low, y + (k - 0.5) * 0.38, "k|", ms=8)
+        ax.plot(low, y[at] + (k - 1) * 0.27, "k|", ms=6)
     ax.axvline(3.0, color="tab:red", lw=0.8, ls="--")
     ax.axvline(0.85, color="tab:red", lw=1.5)
     ax.set_yticks(y, labels, fontsize=7)

@@ -171,11 +171,12 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
 # braking term (controller.params.BrakingParams), Kalman-filtered neighbour velocities and a
 # third fisheye facing back.
 # The thesis' escape: the shipped escape scenarios fly the lateral escape
-# (controller.params.LateralParams), and Tables 5.7 and A.1 the guard and the gain floor
-# (EscapeParams.guard, min_gain). The render-sensing runs fly (4.1), (4.4.1) and (4.2)
+# (controller.params.LateralParams), Tables 5.7 and A.1 the guard and the gain floor
+# (EscapeParams.guard, min_gain), Tables 5.8 and A.2 the guard and the fountain
+# (FountainParams). The render-sensing runs fly (4.1), (4.4.1) and (4.2)
 # (bench_evasion.py compares them under render sensing too).
 THESIS_DIRECTION = (("params_override.escape.lateral", None), ("params_override.escape.guard", None),
-                    ("params_override.escape.min_gain", None))
+                    ("params_override.escape.min_gain", None), ("params_override.escape.fountain", None))
 THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-right")) + THESIS_DIRECTION
 THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 

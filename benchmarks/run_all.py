@@ -274,10 +274,11 @@ def headline(out: Path) -> list[str]:
 
 
 def _shipped(scenario: str) -> str:
-    """The escape direction a built-in scenario flies as shipped."""
+    """The escape a built-in scenario flies as shipped: bench_evasion's variant."""
     from sim.scenario import load_sim_scenario
 
-    return "lateral" if load_sim_scenario(scenario).params.escape.lateral is not None else "(4.1)"
+    esc = load_sim_scenario(scenario).params.escape
+    return "fountain" if esc.fountain is not None else "lateral" if esc.lateral is not None else "(4.1)"
 
 
 def _evasion_headline(rows: list[dict]) -> list[str]:
@@ -312,6 +313,10 @@ def _evasion_headline(rows: list[dict]) -> list[str]:
     if trigger:
         out.append(_no_worse_row("the guard and gain floor against (4.4.1), (4.2)",
                                  [r for r in lat if r["case"] in trigger], trigger))
+    escape = {r["case"]: r for r in rows if r["variant"] == "(4.1), (4.4.1)"}
+    if escape:
+        out.append(_no_worse_row("the fountain against the thesis' escape",
+                                 [r for r in rows if r["variant"] == "fountain"], escape))
     return out
 
 
@@ -339,7 +344,10 @@ def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
         "lateral escape (`escape.lateral: {}`, `controller.params.LateralParams`), and where the scenario "
         "ships the guard and the gain floor (`escape.guard`, `escape.min_gain`, "
         "`controller.params.EscapeParams`) the lateral escape with the thesis' trigger (4.4.1) and gain "
-        "(4.2) as well (`escape: {guard: null, min_gain: null}`), all else as shipped. "
+        "(4.2) as well (`escape: {guard: null, min_gain: null}`), and where it ships the fountain "
+        "(`escape.fountain`, `controller.params.FountainParams`; (4.1) and lateral are then without it) "
+        "the fountain against the thesis' escape ((4.1), (4.4.1), (4.2): "
+        "`escape: {lateral: null, fountain: null, guard: null, min_gain: null}`), all else as shipped. "
         "Closest: each run's closest approach of any MAV to the predator, the minimum over the runs and "
         "the mean; contacts and splits count runs (splits: more than one group of r_B-linked MAVs).",
         "",
@@ -463,7 +471,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                 f"The 4-MAV UVDAR tables again with full render sensing in the loop (their default: "
                 f"rendered UV frames decoded by the pipeline at 60 Hz) and the thesis' escape, the "
                 f"direction of (4.1), the trigger (4.4.1) and the gain (4.2) "
-                f"(`escape: {{lateral: null, guard: null, min_gain: null}}`; "
+                f"(`escape: {{lateral: null, fountain: null, guard: null, min_gain: null}}`; "
                 f"the section on the escape direction has both under render sensing), over "
                 f"{len(study['chapter5_render_seeds'])} seeds:",
                 "",

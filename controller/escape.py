@@ -134,6 +134,7 @@ class EscapeMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: float | None = None  # m, the altitude level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where the agent read the escape, while Passive (AlarmParams)
+    fountain: evasion.Fountain | None = None  # what it knows of the predator's line (FountainParams)
     history: tuple[Seen, ...] = ()  # the change test's prediction's last steps (change.remember)
 
 
@@ -277,9 +278,12 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
     history: tuple[Seen, ...] = ()
     if esc.change is not None and esc.change.predict is not None:
         history = remember(memory.history, _seen(obs, own_ref), esc.change)
+    fountain = None
+    if esc.fountain is not None:  # beyond the thesis (FountainParams), kept by fountain_update
+        fountain = memory.fountain if memory.fountain is not None else evasion.Fountain.empty(1)
     base = replace(memory, t_last_detection=t_last, previous_velocity=prev_vel,
                    active_by_message=False, last_predators=last_predators, change=change, t_previous=t,
-                   alarm=None, history=history)
+                   alarm=None, fountain=fountain, history=history)
 
     # 4.4.1: a predator within d_E1 makes the agent Active whatever its mode; beyond the
     # thesis (EscapeParams.guard), also one within d_E2 that is near a neighbour.
@@ -330,7 +334,12 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
             alarm = evasion.alarm_start(memory.alarm or evasion.Alarm.empty(1), own_pos[None],
                                         nb.rel_pos[None], np.ones((1, len(nb)), bool), showing[None],
                                         np.array([True]), t)
-        return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t, alarm=alarm), np.zeros((0, 3))
+        if fountain is not None:  # beyond the thesis (FountainParams): with Tmr
+            fountain = evasion.fountain_read(fountain, np.array([True]), own_pos[None],
+                                             obs.own.velocity[None], nb.ids[None], nb.rel_pos[None],
+                                             showing[None], t)
+        return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t, alarm=alarm, fountain=fountain), \
+            np.zeros((0, 3))
     return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
 
 
@@ -345,7 +354,8 @@ class ObstacleClustering:
 def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
                 params: SwarmParams, clustering: ObstacleClustering | None = None,
                 track: evasion.PredatorTrack | None = None,
-                inferred: tuple[Vec, Vec, NDArray[np.bool_]] | None = None) -> ForceBreakdown:
+                inferred: tuple[Vec, Vec, NDArray[np.bool_]] | None = None,
+                fountain: tuple[Vec, Vec] | None = None) -> ForceBreakdown:
     """The Total force of a mode: (2.26) Normal, (4.4) Active, (4.7) Passive.
 
     Only neighbours within r_B count (section 2.1), with ``params.neighbourhood`` only the k
@@ -354,7 +364,9 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
     With ``params.escape.lateral`` and the agent's predator ``track`` (one row) the Escape
     force takes the direction of ``controller.evasion`` instead of (4.1)'s. A Passive agent
     with the predator it ``inferred`` (``evasion.Alarm.threat``, one row; AlarmParams) flees
-    from it with the Escape force.
+    from it with the Escape force. An agent that flies off the predator's line (``fountain``:
+    the axes ``(2,3)`` and the force ``(3,)`` of ``evasion.fountain_flight``; FountainParams)
+    takes that force as its Escape force, and its flocking terms act off those axes only.
     """
     nb = obs.neighbours[forces.neighbourhood(obs.neighbours.rel_pos, params.r_b, _k(params))]
     zero = np.zeros(3)
@@ -378,6 +390,8 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
     if mode is EscapeMode.PASSIVE and inferred is not None:  # beyond the thesis (AlarmParams)
         assert params.escape is not None
         f_e = evasion.alarm_escape(inferred, obs.own.position[None], group, params.escape)[0]
+    if fountain is not None:  # beyond the thesis (FountainParams)
+        f_e = fountain[1]
     f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
            if params.obstacle is not None else zero)
     f_f = zero
@@ -388,10 +402,14 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
             assert params.escape is not None and params.escape.alarm is not None
             f_f = params.escape.alarm.following * f_f
     mean_separation = params.neighbourhood is not None and params.neighbourhood.mean_separation
+    f_c = forces.cohesion(nb.rel_pos, mode_params.cohesion)
+    f_a = forces.alignment(nb.velocity, params.alignment_k_a)
+    if fountain is not None:  # FountainParams: on the axes the flight sets, the flight alone
+        f_c, f_a, f_f = (evasion.without(f[None], fountain[0][None])[0] for f in (f_c, f_a, f_f))
     return ForceBreakdown(
-        cohesion=forces.cohesion(nb.rel_pos, mode_params.cohesion),
+        cohesion=f_c,
         separation=forces.separation(nb.rel_pos, mode_params.separation, mean_separation),
-        alignment=forces.alignment(nb.velocity, params.alignment_k_a),
+        alignment=f_a,
         obstacle=f_o,
         escape=f_e,
         following=f_f,
@@ -434,6 +452,21 @@ class EscapeController:
         """The current escape mode."""
         return self.memory.mode
 
+    def _fountain_view(self, obs: Observation, predators_world: Vec, t: float) -> evasion.FountainView:
+        """This step's inputs to FountainParams' lines and flight, one row."""
+        nb = obs.neighbours
+        passive = self.memory.mode is EscapeMode.PASSIVE
+        shown = passive
+        if self.params.escape.passive_trigger is PassiveTrigger.LED_CODE:
+            shown = passive and bool(nb.active_code.any())
+        nearest, has = evasion.nearest((predators_world - obs.own.position)[None],
+                                       np.ones((1, len(predators_world)), dtype=bool))
+        return evasion.FountainView(
+            t, obs.own.position[None], obs.own.velocity[None], nb.ids[None], nb.rel_pos[None],
+            nb.velocity[None], np.ones((1, len(nb)), dtype=bool),
+            np.array([self.memory.mode is EscapeMode.ACTIVE]) & has, np.array([passive]), np.array([shown]),
+            nearest + obs.own.position)
+
     def step(self, own: AgentState, neighbours: Neighbours, predators: ArrayLike,
              obstacle_points: ArrayLike, messages: tuple[Message, ...] | list[Message],
              t: float, velocity_ref: ArrayLike | None = None) -> Decision:
@@ -457,12 +490,21 @@ class EscapeController:
                                                      self.communication)
         else:
             predators_world = np.zeros((0, 3))
+        fountain = None
+        if self.memory.fountain is not None:  # beyond the thesis (FountainParams)
+            view = self._fountain_view(obs, predators_world, t)
+            fp = self.params.escape.fountain
+            lines = evasion.fountain_update(self.memory.fountain, view, fp)
+            self.memory = replace(self.memory, fountain=lines)
+            fly, axes, force = evasion.fountain_flight(lines, view, fp)
+            if fly[0]:
+                fountain = (axes[0], force[0])
         alarm = self.memory.alarm
         inferred = None
         if alarm is not None and alarm.on.any():
             inferred = alarm.threat(t, own.position[None], self.params.escape.alarm)
         breakdown = total_force(self.memory.mode, obs, predators_world, self.params, self.clustering,
-                                self.memory.predator_track, inferred)
+                                self.memory.predator_track, inferred, fountain)
         if lateral is not None and lateral.commit_margin is not None:
             self.memory = replace(self.memory, predator_track=evasion.commit(
                 self.memory.predator_track, breakdown.escape[None],

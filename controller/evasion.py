@@ -13,7 +13,11 @@ module holds their parts, vectorised over any batch of agents so that the single
 - ``commit``: the side of the predator's line each Active agent has taken
   (``LateralParams.commit_margin``);
 - ``Alarm``, ``alarm_start``, ``alarm_escape``: the predator a Passive agent infers from the
-  neighbours that showed it the escape, and its flight from it (``AlarmParams``).
+  neighbours that showed it the escape, and its flight from it (``AlarmParams``);
+- ``Fountain``, ``fountain_read``, ``fountain_update``, ``fountain_flight``: the line an
+  Active agent draws from the predator to its group, the one a Passive agent reads from the
+  startle of the neighbours that showed it the escape, and the flight off it and back
+  (``FountainParams``).
 
 World-aligned frame, metres, seconds.
 """
@@ -26,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import forces
-from controller.params import AlarmParams, EscapeParams, LateralParams
+from controller.params import AlarmParams, EscapeParams, FountainParams, LateralParams
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -227,8 +231,7 @@ def alarm_start(alarm: Alarm, position: Vec, nbr_rel: Vec, seen: Mask, showing: 
     predator hunting the group flies (an agent at that centroid: from there to itself)."""
     w = showing.astype(np.float64)
     base = position + np.einsum("nk,nki->ni", w, nbr_rel) / np.maximum(w.sum(axis=1), 1.0)[:, None]
-    g = seen.astype(np.float64)
-    centroid = position + np.einsum("nk,nki->ni", g, nbr_rel) / (g.sum(axis=1) + 1.0)[:, None]
+    centroid = _centroid(position, nbr_rel, seen)
     head, size = _unit((centroid - base) * _FLAT)
     own, _ = _unit((position - base) * _FLAT)
     head = np.where((size > 1e-3)[:, None], head, own)
@@ -250,3 +253,165 @@ def alarm_escape(threat: tuple[Vec, Vec, Mask], position: Vec, group_offset: Vec
         away = escape_directions(rel, v, on, group_offset, params.lateral)
     f = (forces.escape_gain(d, params.force)[..., None] * away)[:, 0]  # (4.2)
     return np.where(on[:, None], f, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Fountain:
+    """What each of a batch of ``N`` agents knows of the predator's line (``FountainParams``):
+    for a Passive agent, who showed it the escape, where they were and how the flock flew then,
+    against which their startle shows; once it knows the line (an Active agent at once), the
+    side it flies to and a point of the line."""
+
+    ids: NDArray[np.int64]  # (N,W) the neighbours that showed the escape (-1: padding)
+    start: Vec  # (N,W,3) m, world: where they were when the agent read it
+    ref: Vec  # (N,3) m/s, the agent's own velocity then: the flock's
+    t: Vec  # (N,) s, when
+    side: Vec  # (N,3) horizontal unit vector across the line, the agent's side (zero: no line)
+    base: Vec  # (N,3) m, world: a point of the line
+    anchor: Vec  # (N,3) m, world: where a Passive agent was when it read the line, which sets its side
+
+    @staticmethod
+    def empty(n: int) -> Fountain:
+        return Fountain(np.full((n, 0), -1, np.int64), np.zeros((n, 0, 3)), np.zeros((n, 3)), np.zeros(n),
+                        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+
+    @property
+    def known(self) -> Mask:
+        """Where the agent knows the line ``(N,)``."""
+        return np.any(self.side != 0.0, axis=1)
+
+    def distance(self, position: Vec) -> Vec:
+        """How far each agent at ``position`` ``(N,3)`` is off its line, on its side ``(N,)``."""
+        return np.einsum("ni,ni->n", (position - self.base) * _FLAT, self.side)
+
+
+def fountain_read(f: Fountain, start: Mask, position: Vec, velocity: Vec, nbr_ids: NDArray[np.int64],
+                  nbr_rel: Vec, showing: Mask, t: float) -> Fountain:
+    """Start the readings of the agents ``start`` ``(N,)`` that turn Passive at ``t``:
+    ``showing`` ``(N,K)`` marks the neighbours (``nbr_ids``, at ``nbr_rel``) that showed the
+    escape; ``position`` and ``velocity`` ``(N,3)`` are the agents' own."""
+    width = max(f.ids.shape[1], nbr_ids.shape[1])
+
+    def widen(a: NDArray, fill: float) -> NDArray:
+        pad = [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
+        return np.pad(a, pad, constant_values=fill)
+    sel = start[:, None]
+    ids = np.where(sel, widen(np.where(showing, nbr_ids, -1), -1), widen(f.ids, -1))
+    where = np.where(sel[..., None], widen(nbr_rel + position[:, None, :], 0.0), widen(f.start, 0.0))
+    return replace(f, ids=ids, start=where, ref=np.where(sel, velocity, f.ref), t=np.where(start, t, f.t),
+                   side=np.where(sel, 0.0, f.side))
+
+
+@dataclass(frozen=True, eq=False)
+class FountainView:
+    """One control step's inputs to ``fountain_update`` and ``fountain_flight`` for a batch of
+    ``N`` agents (world-aligned, metres, seconds)."""
+
+    t: float  # s
+    position: Vec  # (N,3) own
+    velocity: Vec  # (N,3) own
+    nbr_ids: NDArray[np.int64]  # (N,K) (-1: padding)
+    nbr_rel: Vec  # (N,K,3) relative to the agent
+    nbr_vel: Vec  # (N,K,3)
+    seen: Mask  # (N,K) the neighbours the agent sees
+    active: Mask  # (N,) Active with a predator to escape from
+    passive: Mask  # (N,)
+    shown: Mask  # (N,) the escape is still shown to it (the active-mode LED code; else: Passive)
+    predator: Vec  # (N,3) world, the nearest predator an Active agent escapes from
+
+
+def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fountain:
+    """The lines after a step's mode transitions: an Active agent that knows none draws it
+    from its predator to the centroid of its group; a Passive one reads it from the startle of
+    the neighbours that showed it the escape; a Passive one back within ``params.rejoin`` of
+    it after the escape, and every other agent, forgets it."""
+    back = v.passive & ~v.shown & f.known & (f.distance(v.position) < params.rejoin + _REJOINED)
+    knowing = (v.active | v.passive) & ~back
+    f = replace(f, ids=np.where(v.passive[:, None], f.ids, -1), side=np.where(knowing[:, None], f.side, 0.0))
+    centroid = _centroid(v.position, v.nbr_rel, v.seen)
+    draw = v.active & ~f.known
+    if draw.any():
+        # The line from the predator to the centroid, where a predator hunting the group flies;
+        # an agent on it takes the left of the predator's heading.
+        head, _ = _unit((centroid - v.predator) * _FLAT)
+        q = (v.position - centroid) * _FLAT
+        side, size = _unit(q - np.einsum("ni,ni->n", q, head)[:, None] * head)
+        side = np.where((size > 1e-6)[:, None], side, np.cross(np.array([0.0, 0.0, 1.0]), head))
+        sel = draw[:, None]
+        f = replace(f, side=np.where(sel, side, f.side), base=np.where(sel, centroid, f.base),
+                    ref=np.where(sel, v.velocity, f.ref))
+    reading = v.passive & v.shown
+    if reading.any() and f.ids.shape[1] and v.nbr_ids.shape[1]:
+        # Their startle: how far and how fast those that showed the escape have moved since,
+        # against the flock; its direction from their velocity, read again at every step while
+        # they show it and keep that speed, as the estimates of their range (slower than those
+        # of their bearing) catch up.
+        seen = v.seen & (v.nbr_ids >= 0)
+        match = (v.nbr_ids[:, :, None] == f.ids[:, None, :]) & seen[:, :, None]  # (N,K,W)
+        w = match.astype(np.float64)
+        count = w.sum(axis=(1, 2))
+        now = np.einsum("nkw,nki->ni", w, v.nbr_rel + v.position[:, None, :])
+        then = np.einsum("nkw,nwi->ni", w, f.start)
+        moved = (now - then) / np.maximum(count, 1.0)[:, None] - f.ref * (v.t - f.t)[:, None]
+        speed = np.einsum("nkw,nki->ni", w, v.nbr_vel) / np.maximum(count, 1.0)[:, None] - f.ref
+        change, fast = _unit(speed * _FLAT)
+        startle = reading & (count > 0) & (fast > params.cue_speed)
+        first = (startle & ~f.known & (forces.norm(moved * _FLAT) > params.cue))[:, None]
+        again = (startle & f.known)[:, None]
+        base, anchor = np.where(first, centroid, f.base), np.where(first, v.position, f.anchor)
+        sign = np.where(np.einsum("ni,ni->n", anchor - base, change) >= 0.0, 1.0, -1.0)
+        f = replace(f, side=np.where(first | again, sign[:, None] * change, f.side), base=base, anchor=anchor)
+    return f
+
+
+def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tuple[Mask, Vec, Vec]:
+    """Where each agent flies off its line ``(N,)``, the horizontal axes that the flight sets
+    ``(N,2,3)`` (unit vectors, or zero) and the force ``(N,3)`` that flies it: a velocity
+    target across the line, and for an Active agent along it too, the velocity it had when it
+    drew the line, so that its startle is across the line alone (its neighbours read the line
+    from it). Active agents and Passive ones while the escape is shown fly to
+    ``params.offset`` m off it, or closer where the nearest MAV they see across the line is
+    farther than ``params.link``; Passive ones after the escape return to ``params.rejoin``.
+    The target across is ``speed`` until within ``2 speed / gain`` of the distance to fly to,
+    then proportional to what is left (the loop's damping ratio is 0.7), reached at ``gain``;
+    towards the line it is at most ``rejoin_speed``, and it pushes towards the line only to
+    brake, to keep the link or to rejoin."""
+    fly = f.known & (v.active | v.passive)
+    axes = np.zeros((len(fly), 2, 3))
+    if not fly.any():
+        return fly, axes, np.zeros_like(v.position)
+    dist = f.distance(v.position)
+    world = (v.nbr_rel + v.position[:, None, :] - f.base[:, None, :]) * _FLAT
+    across_line = v.seen & (np.einsum("nki,ni->nk", world, f.side) < 0.0)
+    gap = np.where(across_line, forces.norm(v.nbr_rel), np.inf).min(axis=1, initial=np.inf)
+    tight = gap > params.link
+    after = v.passive & ~v.shown
+    goal = np.where(after, params.rejoin, params.offset)
+    goal = np.where(tight & np.isfinite(gap), np.minimum(goal, dist - (gap - params.link)), goal)
+    lowest = np.where(after | (tight & np.isfinite(gap)), -params.rejoin_speed, 0.0)
+    target = np.clip(0.5 * params.gain * (goal - dist), lowest, params.speed)
+    force = (params.gain * (target - np.einsum("ni,ni->n", v.velocity, f.side)))[:, None] * f.side
+    along = np.cross(np.array([0.0, 0.0, 1.0]), f.side) * v.active[:, None]
+    force = force + (params.gain * np.einsum("ni,ni->n", f.ref - v.velocity, along))[:, None] * along
+    axes[:, 0], axes[:, 1] = f.side, along
+    return fly, np.where(fly[:, None, None], axes, 0.0), np.where(fly[:, None], force, 0.0)
+
+
+_REJOINED = 0.2  # m, within this of FountainParams.rejoin a Passive agent is back with its group
+
+
+def _centroid(position: Vec, nbr_rel: Vec, seen: Mask) -> Vec:
+    """The centroid ``(N,3)`` of each agent and the neighbours it sees."""
+    g = seen.astype(np.float64)
+    return position + np.einsum("nk,nki->ni", g, nbr_rel) / (g.sum(axis=1) + 1.0)[:, None]
+
+
+# The Total force's terms that FountainParams' flight replaces on the axes it sets: those of
+# flocking, not those that keep MAVs apart or off obstacles.
+FLOCKING_TERMS = ("cohesion", "alignment", "following", "migration")
+
+
+def without(force: Vec, axes: Vec) -> Vec:
+    """``force`` ``(N,3)`` without its parts along ``axes`` ``(N,A,3)`` (orthogonal unit
+    vectors, or zero)."""
+    return force - np.einsum("na,nai->ni", np.einsum("ni,nai->na", force, axes), axes)

@@ -291,6 +291,51 @@ class AlarmParams:
 
 
 @dataclass(frozen=True)
+class FountainParams:
+    """Beyond the thesis: the group parts round the predator's line and holds apart while the
+    predator passes, then closes again (``controller.evasion.Fountain``): the fountain effect
+    of fish schools (Pitcher and Wyche 1983).
+
+    A predator that hunts a group flies at its centroid, and where one MAV sees it and no
+    message spreads its position, the others know only that it comes: the Following force
+    (4.5) takes them along with the MAV that flees, down the predator's path, where the
+    faster predator runs them down (Tables 5.8, A.2). Here an Active agent draws the line
+    from the predator to the centroid of the group it sees and flies across it, on its own
+    side, to ``offset`` m off it, with a velocity target (``speed``, reached at ``gain``): a
+    startle its neighbours see (along the line it holds the velocity it had). A Passive agent
+    remembers where the neighbours that showed it the escape were when it read it, and its own
+    velocity then (the flock's); once they have moved more than ``cue`` m relative to the
+    flock and move faster than ``cue_speed`` relative to it, their velocity is across the
+    line, which passes through the centroid the agent sees then, and the agent flies to
+    ``offset`` m off it on its own side. It reads the direction again at every step while they
+    keep that speed: UVDAR's range estimates lag its bearings by a few tenths of a second, and
+    the first reading of a neighbour's move is tilted towards the line of sight. Every agent
+    keeps the nearest MAV it sees across the line within ``link`` (closing in towards the
+    line where it is farther), so that the two halves stay one group of r_B-linked MAVs:
+    ``offset`` is under r_B / 2, ``link`` under r_B. After the escape (no neighbour shows the
+    active-mode LED code, with the LED-code trigger) a Passive agent returns to ``rejoin`` m
+    off the line at ``rejoin_speed`` and flocks again: the halves close behind the predator
+    without the run-in that the Passive Cohesion would give them from 2 ``offset`` apart.
+    While an agent flies the line this term is its Escape force and sets its Total force
+    across the line, and for an Active agent along it too (the flocking terms act on the rest;
+    Separation, braking and the obstacle force as ever); elsewhere (4.1)-(4.2) or the lateral
+    escape.
+    """
+
+    offset: float = 4.8  # m, how far off the predator's line each agent flies
+    speed: float = 2.0  # m/s, the velocity target across the line
+    gain: float = 3.0  # 1/s, acceleration per m/s of velocity error across the line
+    cue: float = 1.0  # m, the showing neighbours' move relative to the flock read as their startle
+    cue_speed: float = 1.4  # m/s, and their speed relative to it
+    link: float = 9.5  # m, the nearest MAV across the line is kept within this
+    rejoin: float = 2.5  # m, off the line, where a Passive agent flocks again after the escape
+    rejoin_speed: float = 0.5  # m/s, the velocity target towards the line
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed")
+
+
+@dataclass(frozen=True)
 class EscapeParams:
     """Escape behaviour parameters (chapter 4): force gains and mode transitions."""
 
@@ -313,6 +358,9 @@ class EscapeParams:
     # Beyond the thesis: Passive agents flee from the predator they infer (AlarmParams). None:
     # the thesis' Passive mode.
     alarm: AlarmParams | None = None
+    # Beyond the thesis: the group parts round the predator's line (FountainParams). None: the
+    # Escape force (4.1)-(4.2) for Active agents, the thesis' Passive mode.
+    fountain: FountainParams | None = None
     # m; beyond the thesis: an agent that sees the predator within d_E2 turns Active as well
     # when the predator is within this distance of a neighbour it localises within r_B (it
     # stands guard for its group; controller.evasion.guarding). Where one MAV sees the
@@ -490,6 +538,7 @@ _NESTED: dict[tuple[type, str], type] = {
     (ChangeParams, "predict"): ResponseParams,
     (EscapeParams, "lateral"): LateralParams,
     (EscapeParams, "alarm"): AlarmParams,
+    (EscapeParams, "fountain"): FountainParams,
     (ModeParams, "cohesion"): CohesionParams,
     (ModeParams, "separation"): SeparationParams,
 }

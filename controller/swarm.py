@@ -122,6 +122,7 @@ class SwarmMemory:
     predator_track: evasion.PredatorTrack | None = None  # the predator's velocity (LateralParams)
     z_ref: Vec | None = None  # (N,) m, the altitudes level flight holds (LevelParams)
     alarm: evasion.Alarm | None = None  # where each Passive agent read the escape (AlarmParams)
+    fountain: evasion.Fountain | None = None  # what each agent knows of the predator's line (FountainParams)
     history: tuple[Seen, ...] = ()  # the change test's prediction's last steps (change.remember)
 
     @staticmethod
@@ -303,6 +304,8 @@ class SwarmController:
 
         change = _change_update(obs, mem, t, self.params) if esc.change is not None else None
         alarm = mem.alarm if mem.alarm is not None or esc.alarm is None else evasion.Alarm.empty(self.n)
+        fountain = mem.fountain if mem.fountain is not None or esc.fountain is None \
+            else evasion.Fountain.empty(self.n)
         mode = mem.mode.copy()
         start = mem.t_passive_start.copy()
         by_msg = np.zeros(self.n, dtype=bool)
@@ -355,6 +358,9 @@ class SwarmController:
             if alarm is not None:  # beyond the thesis (AlarmParams): with Tmr
                 alarm = evasion.alarm_start(alarm, obs.position, obs.nbr_rel, obs.nbr_mask, pairs,
                                             evidence & ~decided, t)
+            if fountain is not None:  # beyond the thesis (FountainParams): with Tmr
+                fountain = evasion.fountain_read(fountain, evidence & ~decided, obs.position, obs.velocity,
+                                                 obs.nbr_ids, obs.nbr_rel, pairs, t)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
             assign(np.ones(self.n, dtype=bool), NORMAL)
@@ -365,7 +371,8 @@ class SwarmController:
                                   active_by_message=by_msg, last_predators=new_last,
                                   prev_ids=obs.nbr_ids.copy(), prev_vel=obs.nbr_vel.copy(),
                                   t_prev=mem.t_prev, change=change, predator_track=mem.predator_track,
-                                  z_ref=mem.z_ref, alarm=alarm, history=self._history(obs, mem))
+                                  z_ref=mem.z_ref, alarm=alarm, fountain=fountain,
+                                  history=self._history(obs, mem))
         return Padded(out_vals, out_mask & (mode == ACTIVE)[:, None])
 
     def _history(self, obs: SwarmObservation, mem: SwarmMemory) -> tuple[Seen, ...]:
@@ -387,7 +394,8 @@ class SwarmController:
         return near
 
     def forces(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded,
-               inferred: tuple[Vec, Vec, Mask] | None = None) -> dict[str, Vec]:
+               inferred: tuple[Vec, Vec, Mask] | None = None,
+               fountain: tuple[Mask, Vec, Vec] | None = None) -> dict[str, Vec]:
         """Each term of the Total force (2.26), (4.4), (4.7) for every agent, ``(N,3)``.
 
         ``inferred``: the predators Passive agents infer (``evasion.Alarm.threat``: world
@@ -424,6 +432,8 @@ class SwarmController:
                 away = evasion.escape_directions(rel, vel, ok, group, p.escape.lateral, track.side)
             f_e = _masked_sum(eps[..., None] * away, predators.mask) / np.where(cnt > 0, cnt, 1)[:, None]
         f_e = np.where((mode == ACTIVE)[:, None], f_e, 0.0)
+        if fountain is not None:  # beyond the thesis (FountainParams): the flight off the predator's line
+            f_e = np.where(fountain[0][:, None], fountain[2], f_e)
         if inferred is not None:  # beyond the thesis: the alarm of Passive agents (AlarmParams)
             f_alarm = evasion.alarm_escape(inferred, obs.position, group, p.escape)
             f_e = np.where((mode == PASSIVE)[:, None], f_alarm, f_e)
@@ -456,7 +466,22 @@ class SwarmController:
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)
             terms["braking"] = forces.braking_batch(dist, unit, near, obs.nbr_vel - obs.velocity[:, None, :],
                                                     p.braking)
+        if fountain is not None:  # FountainParams: on the axes the flight sets, the flight alone
+            for name in evasion.FLOCKING_TERMS:
+                if name in terms:
+                    terms[name] = evasion.without(terms[name], fountain[1])
         return terms
+
+    def _fountain_view(self, obs: SwarmObservation, mode: NDArray[np.int8], predators: Padded,
+                       t: float) -> evasion.FountainView:
+        """This step's inputs to FountainParams' lines and flight (``evasion.FountainView``)."""
+        shown = mode == PASSIVE
+        if self.params.escape.passive_trigger is PassiveTrigger.LED_CODE:
+            shown &= np.any(obs.nbr_active_code & obs.nbr_mask, axis=1)
+        nearest, has = evasion.nearest(predators.values - obs.position[:, None, :], predators.mask)
+        return evasion.FountainView(t, obs.position, obs.velocity, obs.nbr_ids, obs.nbr_rel, obs.nbr_vel,
+                                    obs.nbr_mask, (mode == ACTIVE) & has, mode == PASSIVE, shown,
+                                    nearest + obs.position)
 
     def step(self, obs: SwarmObservation, t: float, escape_enabled: bool = True) -> SwarmDecision:
         """One control step of every agent at time ``t`` (s).
@@ -485,11 +510,19 @@ class SwarmController:
             self.memory.prev_vel = obs.nbr_vel.copy()
             self.memory.history = self._history(obs, self.memory)
         mode = self.memory.mode
+        fountain = None
+        if self.memory.fountain is not None:  # beyond the thesis (FountainParams)
+            view = self._fountain_view(obs, mode, predators, t)
+            lines = evasion.fountain_update(self.memory.fountain, view, self.params.escape.fountain)
+            self.memory.fountain = lines
+            fly, axes, force = evasion.fountain_flight(lines, view, self.params.escape.fountain)
+            if fly.any():
+                fountain = (fly, axes, force)
         alarm = self.memory.alarm
         inferred = None
         if alarm is not None and alarm.on.any():
             inferred = alarm.threat(t, obs.position, self.params.escape.alarm)
-        terms = self.forces(obs, mode, predators, inferred)
+        terms = self.forces(obs, mode, predators, inferred, fountain)
         if lateral is not None and lateral.commit_margin is not None:
             self.memory.predator_track = evasion.commit(self.memory.predator_track, terms["escape"],
                                                         mode == ACTIVE, lateral)

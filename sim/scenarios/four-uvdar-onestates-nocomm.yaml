@@ -36,12 +36,20 @@ predator:
 # at 10 Hz are noise of metres per second that the term would brake on (render sensing filters
 # its own). `params_override: {braking: null}` and `tracking: none` fly the thesis' controller.
 tracking: kalman
-# The escape direction of (4.1): here the one MAV that sees the predator is the corner farthest
-# from it, and the closest approach is that of MAVs that do not see it and follow their
-# neighbours; the lateral escape (controller.params.LateralParams, `escape: {lateral: {}}`)
-# leaves it as it is and splits the swarm in more runs (benchmarks/bench_evasion.py).
+# Beyond the thesis: the fountain (controller.params.FountainParams) and the guard
+# (EscapeParams.guard). The one MAV that sees the predator is the corner farthest from it, and
+# without a message the others only read that it escapes: with (4.1) and the thesis' Passive
+# mode they follow it down the predator's path and are run down (closest approach 1.7 m mean in
+# Tables 5.8 and A.2, 0.7 m the closest run). Here the MAV that sees the predator turns Active as soon as the
+# predator is within 10 m of a neighbour (the guard), and flies across the line from the
+# predator to its group; the others read that line from its startle and part round it, 4.8 m
+# off on either side, r_B-linked, until it no longer shows the active-mode code
+# (benchmarks/bench_evasion.py). `escape: {fountain: null, guard: null}` is the thesis' escape.
 params_override:
   braking: {}
+  escape:
+    guard: 10.0
+    fountain: {}
 # Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side
 # fisheyes leave a 13 deg wedge ahead and behind where neither images a MAV: a head-on pass
 # inside it met at 0.6 m in render sensing (A.1 seed 5; benchmarks/discussion.md).

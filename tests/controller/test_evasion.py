@@ -320,3 +320,131 @@ def test_guarding_is_per_agent_over_predators_and_neighbours():
         SwarmParams.from_dict({"escape": {"guard": 0.0}}, base=SwarmParams.preset("gazebo-4-uvdar"))
     with pytest.raises(ValueError, match="min_gain"):
         SwarmParams.from_dict({"escape": {"min_gain": -1.0}}, base=SwarmParams.preset("gazebo-4-uvdar"))
+
+
+# FountainParams: the group parts round the predator's line and closes behind it.
+UVDAR = SwarmParams.preset("gazebo-4-uvdar")
+F = SwarmParams.from_dict({"escape": {"fountain": {}}}, base=UVDAR).escape.fountain
+
+
+def _view(position, nbr_rel, *, t=0.0, velocity=(0.0, 0.0, 0.0), nbr_vel=None, active=False, passive=False,
+          shown=True, predator=(0.0, 0.0, 0.0), ids=None):
+    """A FountainView of one agent."""
+    rel = np.array(nbr_rel, float).reshape(1, -1, 3)
+    k = rel.shape[1]
+    return evasion.FountainView(
+        t, np.array([position], float), np.array([velocity], float),
+        np.array([ids if ids is not None else list(range(1, k + 1))]), rel,
+        np.zeros((1, k, 3)) if nbr_vel is None else np.array(nbr_vel, float).reshape(1, k, 3),
+        np.ones((1, k), bool), np.array([active]), np.array([passive]), np.array([shown]),
+        np.array([predator], float))
+
+
+def test_an_active_agent_draws_the_line_from_the_predator_to_its_group_on_its_own_side():
+    # The group's centroid at (-1, -1.125), the predator 21 m from it on +x: the agent is above the line.
+    own = (2.0, 1.5, 5.0)
+    nbr = [(-4.0, -1.5, 0.0), (-2.0, -4.5, 0.0), (-6.0, -4.5, 0.0)]
+    v = _view(own, nbr, velocity=(0.3, 0.0, 0.0), active=True, predator=(20.0, -1.5, 5.0))
+    f = evasion.fountain_update(evasion.Fountain.empty(1), v, F)
+    centroid = np.array(own) + np.sum(nbr, axis=0) / 4
+    np.testing.assert_allclose(f.base[0], centroid)
+    head = (centroid - [20.0, -1.5, 5.0]) * [1, 1, 0]
+    head /= np.linalg.norm(head)
+    assert f.side[0] @ head == pytest.approx(0.0, abs=1e-12) and f.side[0, 2] == 0.0
+    assert f.side[0] @ (np.array(own) - centroid) > 0  # its own side
+    np.testing.assert_allclose(f.ref[0], [0.3, 0.0, 0.0])  # the velocity it holds along the line
+    # On the line: the left of the predator's heading.
+    on = evasion.fountain_update(evasion.Fountain.empty(1), _view((0, 0, 5), [(-3.0, 0, 0), (3.0, 0, 0)],
+                                                                  active=True, predator=(20.0, 0, 5)), F)
+    np.testing.assert_allclose(on.side[0], [0.0, -1.0, 0.0])  # heading -x: left is -y
+    # The line, once drawn, is kept while Active and forgotten in Normal mode.
+    later = evasion.fountain_update(f, replace(v, predator=np.array([[10.0, 3.0, 5.0]])), F)
+    np.testing.assert_allclose(later.side, f.side)
+    assert not evasion.fountain_update(f, replace(v, active=np.array([False])), F).known[0]
+
+
+def test_a_passive_agent_reads_the_line_from_the_startle_of_the_neighbour_that_showed_it():
+    own, nbr = np.array([0.0, -2.0, 5.0]), np.array([(3.0, 4.0, 0.0), (-3.0, 4.0, 0.0)])  # centroid y 0.67
+    flock = np.array([1.0, 0.0, 0.0])  # the agent's velocity when it read the escape at t = 0
+    f = evasion.fountain_read(evasion.Fountain.empty(1), np.array([True]), own[None], flock[None],
+                              np.array([[7, 8]]), nbr[None], np.array([[True, False]]), 0.0)
+    assert f.ids.tolist() == [[7, -1]] and not f.known[0]
+
+    def later(t, moved, velocity, ids=(7, 8)):
+        """Neighbour 7 (or whichever ``ids`` names first) has moved by ``moved`` across the
+        flock by ``t``, at ``velocity`` relative to it; the flock, agent included, by t * flock."""
+        drift = flock * t
+        rel = nbr + [np.array(moved), np.zeros(3)]
+        vel = [flock + velocity, flock]
+        view = _view(own + drift, rel, t=t, velocity=flock, passive=True, ids=list(ids), nbr_vel=vel)
+        return evasion.fountain_update(f, view, F)
+    dart = np.array([0.0, 1.6, 0.0])  # neighbour 7 darts to +y at 1.6 m/s: the line runs along x
+    assert not later(0.5, (0.0, 0.8, 0.0), dart).known[0]  # 0.8 m: not yet
+    assert not later(1.0, (0.0, 1.2, 0.0), (0.0, 1.2, 0.0)).known[0]  # 1.2 m/s: not a startle
+    g = later(1.0, (0.0, 1.2, 0.0), dart + [0.0, 0.0, 0.4])
+    np.testing.assert_allclose(g.side[0], [0.0, -1.0, 0.0])  # the agent is on the -y side of the line
+    seen_then = nbr + [(0.0, 1.2, 0.0), (0.0, 0.0, 0.0)]
+    np.testing.assert_allclose(g.base[0], own + flock + seen_then.sum(axis=0) / 3)  # the centroid it saw then
+    assert g.distance((own + flock)[None])[0] == pytest.approx((4.0 + 5.2) / 3)
+    assert not later(1.0, (0.0, 1.2, 0.0), dart, ids=(8, 9)).known[0]  # only those that showed it count
+    # While it is shown and they keep their speed, the line is read again from their velocity;
+    # the side stays that of where the agent read it.
+    again = evasion.fountain_update(g, _view(own + 1.2 * flock, nbr + [(0.3, 1.6, 0.0), (0, 0, 0)], t=1.2,
+                                             velocity=flock, passive=True, ids=[7, 8],
+                                             nbr_vel=[flock + (0.8, 1.4, 0.0), flock]), F)
+    np.testing.assert_allclose(again.side[0], -np.array([0.8, 1.4, 0.0]) / np.hypot(0.8, 1.4))
+    np.testing.assert_allclose(again.base, g.base)
+
+
+def _flight(distance, velocity=0.0, gap=None, shown=True, active=False):
+    """The force across the line of an agent ``distance`` m off the x axis on +y, and its axes."""
+    f = replace(evasion.Fountain.empty(1), side=np.array([[0.0, 1.0, 0.0]]), ref=np.array([[0.5, 0.0, 0.0]]))
+    nbr = [(0.0, -gap, 0.0)] if gap is not None else np.zeros((0, 3))  # a MAV across the line
+    view = _view((0.0, distance, 5.0), nbr, velocity=(0.0, velocity, 0.0), passive=not active, active=active,
+                 shown=shown)
+    fly, axes, force = evasion.fountain_flight(f, view, F)
+    assert fly[0] and force[0, 2] == 0.0
+    return force[0], axes[0]
+
+
+def test_the_flight_is_a_velocity_target_to_the_offset_that_never_pulls_towards_the_line():
+    def y(*args, **kw):
+        force, axes = _flight(*args, **kw)
+        assert force[0] == 0.0 and axes[1] @ axes[1] == 0.0  # a Passive agent: across the line only
+        return force[1]
+    assert y(0.5) == pytest.approx(F.gain * F.speed)  # from rest, far from the offset: full speed
+    assert y(0.5, velocity=F.speed) == pytest.approx(0.0)  # at speed: no more
+    assert y(F.offset - 0.5) == pytest.approx(F.gain * 0.5 * F.gain * 0.5)  # within 2 speed / gain: slower
+    assert y(F.offset + 1.0) == 0.0  # beyond the offset at rest: nothing
+    assert y(F.offset + 1.0, velocity=1.0) == pytest.approx(-F.gain)  # moving out: it brakes
+    assert y(F.offset + 1.0, velocity=-0.3) == pytest.approx(0.3 * F.gain)  # drifting in: it holds
+    # At the offset with the nearest MAV across 0.2 m beyond the link: it closes in, slowly.
+    assert y(F.offset, gap=F.link + 0.2) == pytest.approx(F.gain * -0.5 * F.gain * 0.2)
+    assert y(F.offset, gap=F.link + 5.0) == pytest.approx(-F.gain * F.rejoin_speed)
+    assert y(F.offset, gap=F.link - 0.5) == 0.0  # within the link: it holds
+    # After the escape a Passive agent returns to the rejoin distance.
+    assert y(F.offset, shown=False) == pytest.approx(-F.gain * F.rejoin_speed)
+
+
+def test_an_active_agent_startles_across_the_line_alone():
+    force, axes = _flight(0.5, active=True)  # at rest; it drew the line flying 0.5 m/s along it
+    np.testing.assert_allclose(axes, [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(force, [F.gain * 0.5, F.gain * F.speed, 0.0])
+
+
+def test_after_the_escape_a_passive_agent_flocks_again_once_back_at_the_rejoin_distance():
+    f = replace(evasion.Fountain.empty(1), side=np.array([[0.0, 1.0, 0.0]]))
+    away = evasion.fountain_update(f, _view((0.0, F.rejoin + 1.0, 5.0), np.zeros((0, 3)), passive=True,
+                                            shown=False), F)
+    back = evasion.fountain_update(f, _view((0.0, F.rejoin + 0.1, 5.0), np.zeros((0, 3)), passive=True,
+                                            shown=False), F)
+    assert away.known[0] and not back.known[0]
+
+
+def test_the_flocking_terms_act_off_the_flights_axes_only_and_the_parameters_are_checked():
+    axes = np.array([[[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]], [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]])
+    got = evasion.without(np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]]), axes)
+    np.testing.assert_allclose(got, [[1.0, 0.0, 3.0], [0.0, 0.0, 3.0]])
+    for key in ("offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed"):
+        with pytest.raises(ValueError, match=key):
+            SwarmParams.from_dict({"escape": {"fountain": {key: 0.0}}}, base=UVDAR)

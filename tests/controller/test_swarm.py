@@ -41,7 +41,8 @@ def random_inputs(rng, k, pos, vel):
                                     "obstacles-4-uvdar+level", "gazebo-6-states+commit",
                                     "gazebo-6-states+alarm", "gazebo-4-uvdar+alarm",
                                     "gazebo-6-states+predict", "swarm-states+predict", "gazebo-4-uvdar+guard",
-                                    "gazebo-6-states+guard"])
+                                    "gazebo-6-states+guard", "gazebo-4-uvdar+fountain",
+                                    "gazebo-6-states+fountain"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -67,6 +68,9 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         # the Escape force at least min_gain within d_E2
         guard = {"guard": 8.0, "lateral": {}, "min_gain": 1.0}
         params = SwarmParams.from_dict({"escape": guard}, base=params)
+    if slide == "fountain":  # beyond the thesis: the group parts round the predator's line
+        fountain = {"guard": 8.0, "fountain": {"cue": 0.8, "link": 6.0}}
+        params = SwarmParams.from_dict({"escape": fountain}, base=params)
     if slide == "commit":  # beyond the thesis: the lateral escape keeps the side it has taken
         params = SwarmParams.from_dict({"escape": {"lateral": {"commit_margin": 1.0}}}, base=params)
     if slide == "topological":  # beyond the thesis: the k nearest within r_B, Separation averaged
@@ -83,6 +87,7 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
     agents = [EscapeController(i, params, communication) for i in range(N)]
     swarm = SwarmController(N, params, communication)
     seen_modes = set()
+    flew = set()  # the modes of agents that knew the predator's line (FountainParams)
     for k in range(40):
         t = 0.1 * k
         nbr, pred, obst, msgs, codes = random_inputs(rng, k, pos, vel)
@@ -101,6 +106,8 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
                                Padded.from_rows(obst), Padded.from_rows([np.array(m).reshape(-1, 3)
                                                                          for m in msgs]))
         batch = swarm.step(obs, t)
+        if swarm.memory.fountain is not None:
+            flew |= {MODES[m] for m in batch.mode[swarm.memory.fountain.known]}
         for i, agent in enumerate(agents):
             m = ids[i] >= 0
             messages = [Message(9, t, "active", np.array(msgs[i]).reshape(-1, 3))] if msgs[i] else []
@@ -123,6 +130,9 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         vel = np.clip(batch.desired_velocity, -3, 3)
     if params.has_escape:
         assert len(seen_modes) >= 2  # the run went through transitions
+    if slide == "fountain":
+        # Active agents drew the line; without communication Passive ones read it too
+        assert {m.value for m in flew} >= ({"active"} if communication else {"active", "passive"})
 
 
 def test_braking_pushes_apart_only_what_closes_too_fast():

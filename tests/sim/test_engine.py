@@ -278,6 +278,24 @@ def test_the_lateral_escape_keeps_the_swarm_off_the_predators_path(name):
     assert lat["t_r"] == thesis["t_r"]  # the direction changes where the MAVs go, not when
 
 
+@pytest.mark.parametrize("name", ["four-uvdar-one-nocomm", "four-uvdar-onestates-nocomm"])
+def test_the_fountain_parts_the_group_round_the_predators_line(name):
+    """Tables 5.8 and A.2 with the UVDAR sensor model, one seed each: the one MAV that sees the
+    predator is the corner farthest from it and nothing is sent. With the thesis' escape the
+    others follow it down the predator's path; with the fountain and the guard (as shipped)
+    the group parts round the path, stays one r_B-linked group, and rejoins."""
+    data = yaml.safe_load((BUILTIN_DIR / f"{name}.yaml").read_text())
+    data.update(duration=30.0, sensing="model")
+    shipped = compute(Simulation(parse(data), seed=11).run())
+    data["params_override"]["escape"] = {"fountain": None, "guard": None}
+    thesis = compute(Simulation(parse(data), seed=11).run())
+    assert load_sim_scenario(name).params.escape.fountain is not None
+    assert thesis["min_dist_predator"] < 2.5 and shipped["min_dist_predator"] >= 3.0
+    assert shipped["collisions"] == {"mav_mav": 0, "mav_predator": 0, "mav_obstacle": 0}
+    assert shipped["groups_max"] == 1
+    assert shipped["t_r"] <= thesis["t_r"] + 0.1
+
+
 @pytest.mark.slow
 def test_a_hundred_mavs_escape_without_contact_on_an_unseen_seed():
     """swarm-100-states (the topological neighbourhood, braking and the tuned parameters): the
