@@ -17,12 +17,14 @@ on) or the scenarios' default.
 
 Run: ``python benchmarks/bench_evasion.py [--quick] [--seeds 20] [--render [--render-seeds N]] [--out FILE]``
 (``--no-render`` keeps the render rows of an existing ``--out``: the runs that take most of its time;
-``--rerun-render A,B`` runs those of scenarios A and B again.)
+``--rerun-render A,B`` runs those of scenarios A and B again. ``--rows A,B:V`` runs only the rows of
+scenario A, in every sensing, and the variant V of B, with the seeds of ``--out``, and keeps its others.)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -118,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="skip the render runs and keep the render rows of an existing --out")
     ap.add_argument("--rerun-render", default="",
                     help="with --no-render: comma-separated scenarios whose render rows are run again")
+    ap.add_argument("--rows", default="",
+                    help="comma-separated SCENARIO or SCENARIO:VARIANT: run only those rows again and keep "
+                         "the others of --out")
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_evasion.json")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
@@ -125,22 +130,32 @@ def main(argv: list[str] | None = None) -> int:
         args.seeds, args.render_seeds = 5, 1
     kept: dict[tuple[str, str], dict] = {}
     if args.no_render:
-        import json
-
         old = json.loads(args.out.read_text())
         rerun = set(filter(None, args.rerun_render.split(",")))
         kept = {(r["case"], r["variant"]): r for r in old["rows"]
                 if r["sensing"] == "render" and r["scenario"] not in rerun}
         args.render, args.render_seeds = bool(kept), old["render_seeds"]
+    if args.rows:
+        old = json.loads(args.out.read_text())
+        wanted = [tuple(x.split(":", 1)) for x in args.rows.split(",") if x]
+        known = {r["scenario"] for r in old["rows"]}
+        if unknown := sorted({w[0] for w in wanted} - known):
+            ap.error(f"--rows: no rows of {', '.join(unknown)} in {args.out}")
+
+        def picked(r: dict) -> bool:
+            return any(r["scenario"] == w[0] and (len(w) == 1 or r["variant"] == w[1]) for w in wanted)
+        kept = {(r["case"], r["variant"]): r for r in old["rows"] if not picked(r)}
+        args.seeds, args.render_seeds = old["seeds"], old["render_seeds"]
+        args.render = bool(old["render_seeds"])
     start = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
         for label, scenario, sensing, speed in cases(args.render):
-            if (label, "(4.1)") in kept:
-                rows += [kept[(label, v)] for v in variants(scenario)]
-                continue
             n = args.render_seeds if sensing == "render" and args.render_seeds else args.seeds
             for variant, escape in variants(scenario).items():
+                if (label, variant) in kept:
+                    rows.append(kept[(label, variant)])
+                    continue
                 jobs = [(scenario, escape, sensing, speed, s) for s in range(SEEDS_FROM, SEEDS_FROM + n)]
                 runs = list(pool.map(one_run, jobs))
                 row = {"case": label, "scenario": scenario, "sensing": sensing or "states",

@@ -269,11 +269,12 @@ class Fountain:
     side: Vec  # (N,3) horizontal unit vector across the line, the agent's side (zero: no line)
     base: Vec  # (N,3) m, world: a point of the line
     anchor: Vec  # (N,3) m, world: where a Passive agent was when it read the line, which sets its side
+    startle: Vec  # (N,3) m/s, the sum of the startle velocities a Passive agent has read since
 
     @staticmethod
     def empty(n: int) -> Fountain:
         return Fountain(np.full((n, 0), -1, np.int64), np.zeros((n, 0, 3)), np.zeros((n, 3)), np.zeros(n),
-                        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+                        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
 
     @property
     def known(self) -> Mask:
@@ -299,7 +300,7 @@ def fountain_read(f: Fountain, start: Mask, position: Vec, velocity: Vec, nbr_id
     ids = np.where(sel, widen(np.where(showing, nbr_ids, -1), -1), widen(f.ids, -1))
     where = np.where(sel[..., None], widen(nbr_rel + position[:, None, :], 0.0), widen(f.start, 0.0))
     return replace(f, ids=ids, start=where, ref=np.where(sel, velocity, f.ref), t=np.where(start, t, f.t),
-                   side=np.where(sel, 0.0, f.side))
+                   side=np.where(sel, 0.0, f.side), startle=np.where(sel, 0.0, f.startle))
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,7 +328,8 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
     it after the escape, and every other agent, forgets it."""
     back = v.passive & ~v.shown & f.known & (f.distance(v.position) < params.rejoin + _REJOINED)
     knowing = (v.active | v.passive) & ~back
-    f = replace(f, ids=np.where(v.passive[:, None], f.ids, -1), side=np.where(knowing[:, None], f.side, 0.0))
+    f = replace(f, ids=np.where(v.passive[:, None], f.ids, -1), side=np.where(knowing[:, None], f.side, 0.0),
+                startle=np.where(v.passive[:, None], f.startle, 0.0))
     centroid = _centroid(v.position, v.nbr_rel, v.seen)
     draw = v.active & ~f.known
     if draw.any():
@@ -343,9 +345,10 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
     reading = v.passive & v.shown
     if reading.any() and f.ids.shape[1] and v.nbr_ids.shape[1]:
         # Their startle: how far and how fast those that showed the escape have moved since,
-        # against the flock; its direction from their velocity, read again at every step while
-        # they show it and keep that speed, as the estimates of their range (slower than those
-        # of their bearing) catch up.
+        # against the flock; its direction from the mean of their velocities over the steps
+        # they moved at that speed within the window, read again at every such step: a single
+        # UVDAR velocity estimate is tilted by tens of degrees (its range, slower and noisier
+        # than its bearing), and the side of an agent near the line flips with it.
         seen = v.seen & (v.nbr_ids >= 0)
         match = (v.nbr_ids[:, :, None] == f.ids[:, None, :]) & seen[:, :, None]  # (N,K,W)
         w = match.astype(np.float64)
@@ -354,13 +357,16 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
         then = np.einsum("nkw,nwi->ni", w, f.start)
         moved = (now - then) / np.maximum(count, 1.0)[:, None] - f.ref * (v.t - f.t)[:, None]
         speed = np.einsum("nkw,nki->ni", w, v.nbr_vel) / np.maximum(count, 1.0)[:, None] - f.ref
-        change, fast = _unit(speed * _FLAT)
-        startle = reading & (count > 0) & (fast > params.cue_speed)
+        fast = forces.norm(speed * _FLAT)
+        startle = reading & (count > 0) & (fast > params.cue_speed) & (v.t - f.t <= params.window)
+        total = f.startle + np.where(startle[:, None], speed * _FLAT, 0.0)
+        change, _ = _unit(total)
         first = (startle & ~f.known & (forces.norm(moved * _FLAT) > params.cue))[:, None]
         again = (startle & f.known)[:, None]
         base, anchor = np.where(first, centroid, f.base), np.where(first, v.position, f.anchor)
         sign = np.where(np.einsum("ni,ni->n", anchor - base, change) >= 0.0, 1.0, -1.0)
-        f = replace(f, side=np.where(first | again, sign[:, None] * change, f.side), base=base, anchor=anchor)
+        f = replace(f, side=np.where(first | again, sign[:, None] * change, f.side), base=base, anchor=anchor,
+                    startle=np.where(reading[:, None], total, f.startle))
     return f
 
 

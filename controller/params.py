@@ -308,8 +308,10 @@ class FountainParams:
     flock and move faster than ``cue_speed`` relative to it, their velocity is across the
     line, which passes through the centroid the agent sees then, and the agent flies to
     ``offset`` m off it on its own side. It reads the direction again at every step while they
-    keep that speed: UVDAR's range estimates lag its bearings by a few tenths of a second, and
-    the first reading of a neighbour's move is tilted towards the line of sight. Every agent
+    keep that speed, for ``window`` s after the escape was shown (the startle's time), as the
+    mean of the readings: UVDAR's range estimates lag its bearings by a few tenths of a second
+    and scatter, so that one reading of a neighbour's move is tilted by tens of degrees, and
+    after the startle the readings that pass ``cue_speed`` are those of the scatter alone. Every agent
     keeps the nearest MAV it sees across the line within ``link`` (closing in towards the
     line where it is farther), so that the two halves stay one group of r_B-linked MAVs:
     ``offset`` is under r_B / 2, ``link`` under r_B. After the escape (no neighbour shows the
@@ -330,9 +332,11 @@ class FountainParams:
     link: float = 9.5  # m, the nearest MAV across the line is kept within this
     rejoin: float = 2.5  # m, off the line, where a Passive agent flocks again after the escape
     rejoin_speed: float = 0.5  # m/s, the velocity target towards the line
+    window: float = 3.0  # s, after the escape was shown, how long the startle is read
 
     def __post_init__(self) -> None:
-        _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed")
+        _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed",
+                        "window")
 
 
 @dataclass(frozen=True)

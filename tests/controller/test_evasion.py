@@ -387,13 +387,35 @@ def test_a_passive_agent_reads_the_line_from_the_startle_of_the_neighbour_that_s
     np.testing.assert_allclose(g.base[0], own + flock + seen_then.sum(axis=0) / 3)  # the centroid it saw then
     assert g.distance((own + flock)[None])[0] == pytest.approx((4.0 + 5.2) / 3)
     assert not later(1.0, (0.0, 1.2, 0.0), dart, ids=(8, 9)).known[0]  # only those that showed it count
-    # While it is shown and they keep their speed, the line is read again from their velocity;
-    # the side stays that of where the agent read it.
+    # While it is shown and they keep their speed, the line is read again from the mean of
+    # their velocities; the side stays that of where the agent read it.
     again = evasion.fountain_update(g, _view(own + 1.2 * flock, nbr + [(0.3, 1.6, 0.0), (0, 0, 0)], t=1.2,
                                              velocity=flock, passive=True, ids=[7, 8],
                                              nbr_vel=[flock + (0.8, 1.4, 0.0), flock]), F)
-    np.testing.assert_allclose(again.side[0], -np.array([0.8, 1.4, 0.0]) / np.hypot(0.8, 1.4))
+    np.testing.assert_allclose(again.side[0], -np.array([0.8, 3.0, 0.0]) / np.hypot(0.8, 3.0))
     np.testing.assert_allclose(again.base, g.base)
+
+
+def test_one_tilted_reading_of_the_startle_does_not_put_an_agent_near_the_line_across_it():
+    # The agent 3 m ahead of the centroid along the line (x) and 1.5 m off it on -y: a reading of
+    # the startle (+y) tilted by more than 27 degrees towards +x would put it on the +y side.
+    own, nbr = np.array([0.0, 0.0, 5.0]), np.array([(-6.0, 1.5, 0.0), (-3.0, 3.0, 0.0)])  # centroid (-3, 1.5)
+    read = evasion.fountain_read(evasion.Fountain.empty(1), np.array([True]), own[None], np.zeros((1, 3)),
+                                 np.array([[7, 8]]), nbr[None], np.array([[True, False]]), 0.0)
+    dart, tilted = np.array([0.0, 1.6, 0.0]), 1.6 * np.array([np.sin(np.radians(40)), np.cos(np.radians(40)), 0])
+
+    def step(f, t, velocity):
+        rel = nbr + [1.6 * t * np.array([0.0, 1.0, 0.0]), np.zeros(3)]
+        view = _view(own, rel, t=t, passive=True, ids=[7, 8], nbr_vel=[velocity, np.zeros(3)])
+        return evasion.fountain_update(f, view, F)
+    alone = step(read, 0.7, tilted)
+    assert alone.side[0, 1] > 0.0  # read from that reading alone
+    f = read
+    for t in (0.7, 0.8, 0.9):
+        f = step(f, t, dart)
+    np.testing.assert_allclose(f.side[0], [0.0, -1.0, 0.0])
+    f = step(f, 1.0, tilted)
+    assert f.side[0, 1] < -0.98  # the mean of four readings: tilted by 10 degrees
 
 
 def _flight(distance, velocity=0.0, gap=None, shown=True, active=False):
