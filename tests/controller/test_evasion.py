@@ -402,7 +402,8 @@ def test_one_tilted_reading_of_the_startle_does_not_put_an_agent_near_the_line_a
     own, nbr = np.array([0.0, 0.0, 5.0]), np.array([(-6.0, 1.5, 0.0), (-3.0, 3.0, 0.0)])  # centroid (-3, 1.5)
     read = evasion.fountain_read(evasion.Fountain.empty(1), np.array([True]), own[None], np.zeros((1, 3)),
                                  np.array([[7, 8]]), nbr[None], np.array([[True, False]]), 0.0)
-    dart, tilted = np.array([0.0, 1.6, 0.0]), 1.6 * np.array([np.sin(np.radians(40)), np.cos(np.radians(40)), 0])
+    dart = np.array([0.0, 1.6, 0.0])
+    tilted = 1.6 * np.array([np.sin(np.radians(40)), np.cos(np.radians(40)), 0.0])
 
     def step(f, t, velocity):
         rel = nbr + [1.6 * t * np.array([0.0, 1.0, 0.0]), np.zeros(3)]
