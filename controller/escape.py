@@ -320,9 +320,10 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
             return replace(base, mode=mode, t_passive_start=start), np.zeros((0, 3))
         return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
 
-    # 4.4.3: Passive ends when the timer Tmr has run for t_esc.
+    # 4.4.3: Passive ends when the timer Tmr has run for t_esc (beyond the thesis, FountainParams:
+    # or once the agent is back with its group after the escape).
     if memory.mode is EscapeMode.PASSIVE:
-        if t - memory.t_passive_start < esc.t_esc:
+        if t - memory.t_passive_start < esc.t_esc and not (fountain is not None and fountain.over[0]):
             return replace(base, mode=EscapeMode.PASSIVE, alarm=memory.alarm), np.zeros((0, 3))
         return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))
     # 4.4.2: a Normal agent (or one whose Active mode just ended) turns Passive on a

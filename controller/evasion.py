@@ -270,11 +270,18 @@ class Fountain:
     base: Vec  # (N,3) m, world: a point of the line
     anchor: Vec  # (N,3) m, world: where a Passive agent was when it read the line, which sets its side
     startle: Vec  # (N,3) m/s, the sum of the startle velocities a Passive agent has read since
+    shown_at: Vec  # (N,) s, when the escape was last shown to it
+    over: Mask  # (N,) a Passive agent back with its group after the escape: its Passive mode ends
 
     @staticmethod
     def empty(n: int) -> Fountain:
         return Fountain(np.full((n, 0), -1, np.int64), np.zeros((n, 0, 3)), np.zeros((n, 3)), np.zeros(n),
-                        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+                        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
+                        np.full(n, -np.inf), np.zeros(n, bool))
+
+    def shown(self, v: FountainView, params: FountainParams) -> Mask:
+        """Where the escape counts as shown ``(N,)``: shown now, or within ``params.hold`` s."""
+        return v.shown | (v.t - self.shown_at <= params.hold)
 
     @property
     def known(self) -> Mask:
@@ -300,7 +307,8 @@ def fountain_read(f: Fountain, start: Mask, position: Vec, velocity: Vec, nbr_id
     ids = np.where(sel, widen(np.where(showing, nbr_ids, -1), -1), widen(f.ids, -1))
     where = np.where(sel[..., None], widen(nbr_rel + position[:, None, :], 0.0), widen(f.start, 0.0))
     return replace(f, ids=ids, start=where, ref=np.where(sel, velocity, f.ref), t=np.where(start, t, f.t),
-                   side=np.where(sel, 0.0, f.side), startle=np.where(sel, 0.0, f.startle))
+                   side=np.where(sel, 0.0, f.side), startle=np.where(sel, 0.0, f.startle),
+                   shown_at=np.where(start, t, f.shown_at), over=f.over & ~start)
 
 
 @dataclass(frozen=True, eq=False)
@@ -325,11 +333,13 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
     """The lines after a step's mode transitions: an Active agent that knows none draws it
     from its predator to the centroid of its group; a Passive one reads it from the startle of
     the neighbours that showed it the escape; a Passive one back within ``params.rejoin`` of
-    it after the escape, and every other agent, forgets it."""
-    back = v.passive & ~v.shown & f.known & (f.distance(v.position) < params.rejoin + _REJOINED)
+    it after the escape, and every other agent, forgets it (the one back: its escape is over)."""
+    f = replace(f, shown_at=np.where(v.shown, v.t, f.shown_at))
+    shown = f.shown(v, params)
+    back = v.passive & ~shown & f.known & (f.distance(v.position) < params.rejoin + _REJOINED)
     knowing = (v.active | v.passive) & ~back
     f = replace(f, ids=np.where(v.passive[:, None], f.ids, -1), side=np.where(knowing[:, None], f.side, 0.0),
-                startle=np.where(v.passive[:, None], f.startle, 0.0))
+                startle=np.where(v.passive[:, None], f.startle, 0.0), over=f.over | back)
     centroid = _centroid(v.position, v.nbr_rel, v.seen)
     draw = v.active & ~f.known
     if draw.any():
@@ -342,7 +352,7 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
         sel = draw[:, None]
         f = replace(f, side=np.where(sel, side, f.side), base=np.where(sel, centroid, f.base),
                     ref=np.where(sel, v.velocity, f.ref))
-    reading = v.passive & v.shown
+    reading = v.passive & shown
     if reading.any() and f.ids.shape[1] and v.nbr_ids.shape[1]:
         # Their startle: how far and how fast those that showed the escape have moved since,
         # against the flock; its direction from the mean of their velocities over the steps
@@ -391,7 +401,7 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     across_line = v.seen & (np.einsum("nki,ni->nk", world, f.side) < 0.0)
     gap = np.where(across_line, forces.norm(v.nbr_rel), np.inf).min(axis=1, initial=np.inf)
     tight = gap > params.link
-    after = v.passive & ~v.shown
+    after = v.passive & ~f.shown(v, params)
     goal = np.where(after, params.rejoin, params.offset)
     goal = np.where(tight & np.isfinite(gap), np.minimum(goal, dist - (gap - params.link)), goal)
     lowest = np.where(after | (tight & np.isfinite(gap)), -params.rejoin_speed, 0.0)

@@ -316,8 +316,13 @@ class FountainParams:
     line where it is farther), so that the two halves stay one group of r_B-linked MAVs:
     ``offset`` is under r_B / 2, ``link`` under r_B. After the escape (no neighbour shows the
     active-mode LED code, with the LED-code trigger) a Passive agent returns to ``rejoin`` m
-    off the line at ``rejoin_speed`` and flocks again: the halves close behind the predator
-    without the run-in that the Passive Cohesion would give them from 2 ``offset`` apart.
+    off the line at ``rejoin_speed`` and flocks again (the code missing from a few frames, a
+    neighbour lost for a moment, is not the end: the escape counts as shown for ``hold`` s
+    after the code was last read): the halves close behind the predator
+    without the run-in that the Passive Cohesion would give them from 2 ``offset`` apart. Back
+    there its escape is over and it turns Normal (else Tmr's t_esc, 30 s, would keep it
+    Passive, the Following force (4.5) taking it and the other Passive agents along at up to
+    their top speed, away from the MAV that saw the predator, long Normal again).
     While an agent flies the line this term is its Escape force and sets its Total force
     across the line, and for an Active agent along it too (the flocking terms act on the rest;
     Separation, braking and the obstacle force as ever); elsewhere (4.1)-(4.2) or the lateral
@@ -333,10 +338,11 @@ class FountainParams:
     rejoin: float = 2.5  # m, off the line, where a Passive agent flocks again after the escape
     rejoin_speed: float = 0.5  # m/s, the velocity target towards the line
     window: float = 3.0  # s, after the escape was shown, how long the startle is read
+    hold: float = 1.0  # s, the escape counts as shown for this long after the code was last read
 
     def __post_init__(self) -> None:
         _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed",
-                        "window")
+                        "window", "hold")
 
 
 @dataclass(frozen=True)

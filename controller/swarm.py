@@ -343,7 +343,9 @@ class SwarmController:
             assign(np.ones(self.n, dtype=bool), NORMAL)
         else:  # 4.4.2, 4.4.3
             was_passive = mem.mode == PASSIVE
-            assign(was_passive & (t - mem.t_passive_start < esc.t_esc), PASSIVE)
+            # beyond the thesis (FountainParams): back with its group after the escape, Tmr ends too
+            over = fountain.over if fountain is not None else np.zeros(self.n, dtype=bool)
+            assign(was_passive & (t - mem.t_passive_start < esc.t_esc) & ~over, PASSIVE)
             assign(was_passive, NORMAL)
             near_nb = self.near(obs)
             if esc.passive_trigger is PassiveTrigger.LED_CODE:

@@ -462,12 +462,31 @@ def test_after_the_escape_a_passive_agent_flocks_again_once_back_at_the_rejoin_d
     back = evasion.fountain_update(f, _view((0.0, F.rejoin + 0.1, 5.0), np.zeros((0, 3)), passive=True,
                                             shown=False), F)
     assert away.known[0] and not back.known[0]
+    assert back.over[0] and not away.over[0]  # back: its escape is over
+    again = evasion.fountain_read(back, np.array([True]), np.zeros((1, 3)), np.zeros((1, 3)),
+                                  np.array([[1]]), np.zeros((1, 1, 3)), np.array([[True]]), 2.0)
+    assert not again.over[0]  # a new escape shown
+
+
+def test_the_code_missing_for_a_moment_is_not_the_end_of_the_escape():
+    # Shown at t = 0, 0.2 m off the line: a frame without the code (a missed detection, a
+    # neighbour hidden for a step) within the hold keeps the line and the flight to the offset.
+    f = replace(evasion.Fountain.empty(1), side=np.array([[0.0, 1.0, 0.0]]), shown_at=np.array([0.0]))
+
+    def at(t):
+        view = _view((0.0, 0.2, 5.0), np.zeros((0, 3)), t=t, passive=True, shown=False)
+        g = evasion.fountain_update(f, view, F)
+        return g, evasion.fountain_flight(g, view, F)[2][0, 1]
+    kept, across = at(0.5 * F.hold)
+    assert kept.known[0] and across == pytest.approx(F.gain * F.speed)
+    assert not at(F.hold + 0.1)[0].known[0]  # beyond it the escape is over: back, it flocks
 
 
 def test_the_flocking_terms_act_off_the_flights_axes_only_and_the_parameters_are_checked():
     axes = np.array([[[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]], [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]])
     got = evasion.without(np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]]), axes)
     np.testing.assert_allclose(got, [[1.0, 0.0, 3.0], [0.0, 0.0, 3.0]])
-    for key in ("offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed"):
+    for key in ("offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed", "window",
+                "hold"):
         with pytest.raises(ValueError, match=key):
             SwarmParams.from_dict({"escape": {"fountain": {key: 0.0}}}, base=UVDAR)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import zlib
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from controller.escape import AgentState, EscapeController, Message, Neighbours
+from controller import evasion
+from controller.escape import AgentState, EscapeController, EscapeMode, Message, Neighbours
 from controller.params import SwarmParams
 from controller.swarm import MODES, Padded, SwarmController, SwarmObservation
 
@@ -208,3 +210,25 @@ def test_an_active_agent_at_a_wall_can_slide_off_the_predators_path():
     for bad in (-1.0, float("nan"), True, "0.5"):
         with pytest.raises(ValueError, match="slide_escape"):
             ObstacleParams(k_o1=6.0, k_o2=6.0, r_o=1.6, d_o_max=6.0, slide_escape=bad)
+
+
+@pytest.mark.parametrize("over", [False, True])
+def test_a_passive_agent_back_with_its_group_after_the_fountain_turns_normal(over):
+    """Tmr (4.4.3) keeps a Passive agent Passive for t_esc (30 s); with the fountain, one back
+    with its group after the escape (``Fountain.over``) turns Normal, in both controllers."""
+    params = SwarmParams.from_dict({"escape": {"guard": 10.0, "fountain": {}}},
+                                   base=SwarmParams.preset("gazebo-4-uvdar"))
+    lines = replace(evasion.Fountain.empty(1), over=np.array([over]))
+    agent = EscapeController(0, params)
+    agent.memory = replace(agent.memory, mode=EscapeMode.PASSIVE, t_passive_start=0.0, fountain=lines)
+    d = agent.step(AgentState([0.0, 0.0, 5.0], [0.0, 0.0, 0.0]), Neighbours(np.zeros(0), np.zeros((0, 3)),
+                   np.zeros((0, 3))), np.zeros((0, 3)), np.zeros((0, 3)), [], 1.0)
+    swarm = SwarmController(1, params, False)
+    swarm.memory = replace(swarm.memory, mode=np.array([2], np.int8), t_passive_start=np.zeros(1),
+                           fountain=lines)
+    none = Padded(np.zeros((1, 0, 3)), np.zeros((1, 0), bool))
+    obs = SwarmObservation(np.array([[0.0, 0.0, 5.0]]), np.zeros((1, 3)), np.full((1, 0), -1),
+                           np.zeros((1, 0, 3)), np.zeros((1, 0, 3)), np.zeros((1, 0), bool), none, none, none)
+    batch = swarm.step(obs, 1.0)
+    assert d.mode is (EscapeMode.NORMAL if over else EscapeMode.PASSIVE)
+    assert MODES[batch.mode[0]] is d.mode
