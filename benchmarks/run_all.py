@@ -329,7 +329,7 @@ def _no_worse_row(what: str, rows: list[dict], baseline: dict[str, dict]) -> str
     splits = [r["case"] for r in rows if r["splits"] > baseline[r["case"]]["splits"]]
     return _row(f"t_r and group splits, {what}, where shipped", "no worse in any row",
                 f"t_r worse in {len(slower)}, more splits in {len(splits)} of {len(rows)} rows"
-                + (f" ({', '.join(slower + splits)})" if slower or splits else ""),
+                + (f" ({', '.join(dict.fromkeys(slower + splits))})" if slower or splits else ""),
                 not slower and not splits, "bench_evasion")
 
 
