@@ -391,11 +391,17 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     The target across is ``speed`` until within ``2 speed / gain`` of the distance to fly to,
     then proportional to what is left (the loop's damping ratio is 0.7), reached at ``gain``;
     towards the line it is at most ``rejoin_speed``, and it pushes towards the line only to
-    brake, to keep the link or to rejoin."""
-    fly = f.known & (v.active | v.passive)
+    brake, to keep the link or to rejoin. A Passive agent that waits for the startle to show
+    the line (within ``params.window``) holds the velocity it had when it read the escape, the
+    flock's, on both horizontal axes: the Following force (4.5) would take it along with the
+    startle, towards the line and across it where the agent is on the other side."""
+    waiting = v.passive & ~f.known & f.shown(v, params) & (v.t - f.t <= params.window)
+    fly = (f.known & (v.active | v.passive)) | waiting
     axes = np.zeros((len(fly), 2, 3))
     if not fly.any():
         return fly, axes, np.zeros_like(v.position)
+    hold = params.gain * (f.ref - v.velocity) * _FLAT
+    axes_hold = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     dist = f.distance(v.position)
     world = (v.nbr_rel + v.position[:, None, :] - f.base[:, None, :]) * _FLAT
     across_line = v.seen & (np.einsum("nki,ni->nk", world, f.side) < 0.0)
@@ -410,6 +416,8 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     along = np.cross(np.array([0.0, 0.0, 1.0]), f.side) * v.active[:, None]
     force = force + (params.gain * np.einsum("ni,ni->n", f.ref - v.velocity, along))[:, None] * along
     axes[:, 0], axes[:, 1] = f.side, along
+    axes = np.where(waiting[:, None, None], axes_hold, axes)
+    force = np.where(waiting[:, None], hold, force)
     return fly, np.where(fly[:, None, None], axes, 0.0), np.where(fly[:, None], force, 0.0)
 
 

@@ -307,7 +307,8 @@ class FountainParams:
     velocity then (the flock's); once they have moved more than ``cue`` m relative to the
     flock and move faster than ``cue_speed`` relative to it, their velocity is across the
     line, which passes through the centroid the agent sees then, and the agent flies to
-    ``offset`` m off it on its own side. It reads the direction again at every step while they
+    ``offset`` m off it on its own side (until then it holds the flock's velocity: the
+    Following force would take it along with the startle). It reads the direction again at every step while they
     keep that speed, for ``window`` s after the escape was shown (the startle's time), as the
     mean of the readings: UVDAR's range estimates lag its bearings by a few tenths of a second
     and scatter, so that one reading of a neighbour's move is tilted by tens of degrees, and

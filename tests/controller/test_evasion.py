@@ -490,3 +490,20 @@ def test_the_flocking_terms_act_off_the_flights_axes_only_and_the_parameters_are
                 "hold"):
         with pytest.raises(ValueError, match=key):
             SwarmParams.from_dict({"escape": {"fountain": {key: 0.0}}}, base=UVDAR)
+
+
+def test_a_passive_agent_waiting_for_the_startle_holds_the_flocks_velocity():
+    # It read the escape at t = 0 flying with the flock at 0.5 m/s along x; the Following force
+    # takes it along with the startle (here 1 m/s along y). Until the line shows, within the
+    # window, it holds the flock's velocity on both horizontal axes; past it, the thesis' Passive.
+    f = replace(evasion.Fountain.empty(1), ids=np.array([[7]]), start=np.zeros((1, 1, 3)),
+                ref=np.array([[0.5, 0.0, 0.0]]), shown_at=np.array([0.0]))
+
+    def flight(t):
+        view = _view((0.0, 0.0, 5.0), [(5.0, 0.0, 0.0)], t=t, velocity=(0.4, 1.0, 0.3), passive=True, ids=[7])
+        return evasion.fountain_flight(f, view, F)
+    fly, axes, force = flight(0.5)
+    assert fly[0]
+    np.testing.assert_allclose(axes[0], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    np.testing.assert_allclose(force[0], [F.gain * 0.1, -F.gain * 1.0, 0.0])
+    assert not flight(F.window + 0.1)[0][0]
