@@ -308,13 +308,14 @@ class FountainParams:
     flock and move faster than ``cue_speed`` relative to it, their velocity is across the
     line, which passes through the centroid the agent sees then, and the agent flies to
     ``offset`` m off it on its own side (until then it holds the flock's velocity: the
-    Following force would take it along with the startle). It reads the direction again at every step while they
-    keep that speed, for ``window`` s after the escape was shown (the startle's time), as the
-    mean of the readings: UVDAR's range estimates lag its bearings by a few tenths of a second
-    and scatter, so that one reading of a neighbour's move is tilted by tens of degrees, and
-    after the startle the readings that pass ``cue_speed`` are those of the scatter alone. Every agent
-    keeps the nearest MAV it sees across the line within ``link`` (closing in towards the
-    line where it is farther), so that the two halves stay one group of r_B-linked MAVs:
+    Following force would take it along with the startle). It reads the direction again at
+    every step while they keep that speed, for ``window`` s after the escape was shown (the
+    startle's time), as the mean of the readings: UVDAR's range estimates lag its bearings by a
+    few tenths of a second and scatter, so that one reading of a neighbour's move is tilted by
+    tens of degrees, and after the startle the readings that pass ``cue_speed`` are those of
+    the scatter alone. Every agent keeps the nearest MAV it sees across the line within
+    ``link`` (closing in towards the line where it is farther), so that the two halves stay
+    one group of r_B-linked MAVs:
     ``offset`` is under r_B / 2, ``link`` under r_B. After the escape (no neighbour shows the
     active-mode LED code, with the LED-code trigger) a Passive agent returns to ``rejoin`` m
     off the line at ``rejoin_speed`` and flocks again (the code missing from a few frames, a
