@@ -128,25 +128,25 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.render_seeds = 5, 1
-    kept: dict[tuple[str, str], dict] = {}
-    if args.no_render:
+    kept: dict[tuple[str, str], dict] = {}  # (case, variant) -> the row of --out kept as it is
+    if args.no_render or args.rows:
         old = json.loads(args.out.read_text())
-        rerun = set(filter(None, args.rerun_render.split(",")))
-        kept = {(r["case"], r["variant"]): r for r in old["rows"]
-                if r["sensing"] == "render" and r["scenario"] not in rerun}
-        args.render, args.render_seeds = bool(kept), old["render_seeds"]
-    if args.rows:
-        old = json.loads(args.out.read_text())
-        wanted = [tuple(x.split(":", 1)) for x in args.rows.split(",") if x]
-        known = {r["scenario"] for r in old["rows"]}
-        if unknown := sorted({w[0] for w in wanted} - known):
-            ap.error(f"--rows: no rows of {', '.join(unknown)} in {args.out}")
+        if args.rows:
+            wanted = [tuple(x.split(":", 1)) for x in args.rows.split(",") if x]
+            if unknown := sorted({w[0] for w in wanted} - {r["scenario"] for r in old["rows"]}):
+                ap.error(f"--rows: no rows of {', '.join(unknown)} in {args.out}")
 
-        def picked(r: dict) -> bool:
-            return any(r["scenario"] == w[0] and (len(w) == 1 or r["variant"] == w[1]) for w in wanted)
-        kept = {(r["case"], r["variant"]): r for r in old["rows"] if not picked(r)}
-        args.seeds, args.render_seeds = old["seeds"], old["render_seeds"]
-        args.render = bool(old["render_seeds"])
+            def keep(r: dict) -> bool:
+                return not any(r["scenario"] == w[0] and w[1:] in ((), (r["variant"],)) for w in wanted)
+            args.seeds = old["seeds"]
+        else:
+            rerun = set(filter(None, args.rerun_render.split(",")))
+
+            def keep(r: dict) -> bool:
+                return r["sensing"] == "render" and r["scenario"] not in rerun
+        kept = {(r["case"], r["variant"]): r for r in old["rows"] if keep(r)}
+        args.render_seeds = old["render_seeds"]
+        args.render = bool(old["render_seeds"]) if args.rows else bool(kept)
     start = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:

@@ -395,19 +395,18 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     the line (within ``params.window``) holds the velocity it had when it read the escape, the
     flock's, on both horizontal axes: the Following force (4.5) would take it along with the
     startle, towards the line and across it where the agent is on the other side."""
-    waiting = v.passive & ~f.known & f.shown(v, params) & (v.t - f.t <= params.window)
+    shown = f.shown(v, params)
+    waiting = v.passive & ~f.known & shown & (v.t - f.t <= params.window)
     fly = (f.known & (v.active | v.passive)) | waiting
     axes = np.zeros((len(fly), 2, 3))
     if not fly.any():
         return fly, axes, np.zeros_like(v.position)
-    hold = params.gain * (f.ref - v.velocity) * _FLAT
-    axes_hold = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     dist = f.distance(v.position)
     world = (v.nbr_rel + v.position[:, None, :] - f.base[:, None, :]) * _FLAT
     across_line = v.seen & (np.einsum("nki,ni->nk", world, f.side) < 0.0)
     gap = np.where(across_line, forces.norm(v.nbr_rel), np.inf).min(axis=1, initial=np.inf)
     tight = gap > params.link
-    after = v.passive & ~f.shown(v, params)
+    after = v.passive & ~shown
     goal = np.where(after, params.rejoin, params.offset)
     goal = np.where(tight & np.isfinite(gap), np.minimum(goal, dist - (gap - params.link)), goal)
     lowest = np.where(after | (tight & np.isfinite(gap)), -params.rejoin_speed, 0.0)
@@ -416,12 +415,13 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     along = np.cross(np.array([0.0, 0.0, 1.0]), f.side) * v.active[:, None]
     force = force + (params.gain * np.einsum("ni,ni->n", f.ref - v.velocity, along))[:, None] * along
     axes[:, 0], axes[:, 1] = f.side, along
-    axes = np.where(waiting[:, None, None], axes_hold, axes)
-    force = np.where(waiting[:, None], hold, force)
+    axes = np.where(waiting[:, None, None], _HORIZONTAL, axes)
+    force = np.where(waiting[:, None], params.gain * (f.ref - v.velocity) * _FLAT, force)
     return fly, np.where(fly[:, None, None], axes, 0.0), np.where(fly[:, None], force, 0.0)
 
 
 _REJOINED = 0.2  # m, within this of FountainParams.rejoin a Passive agent is back with its group
+_HORIZONTAL = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # the axes a waiting agent's flight sets
 
 
 def _centroid(position: Vec, nbr_rel: Vec, seen: Mask) -> Vec:
