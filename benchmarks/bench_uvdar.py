@@ -178,6 +178,8 @@ def _salt(k, img, rng):
 
 
 STEADY = DecoderParams(tracker=TrackerParams(steady_gate=4.0))
+# uvdar_core's tracker: a blob joins any track whose gate holds it, and lights one track.
+CORE_TRACKER = DecoderParams(tracker=TrackerParams(intensity_ratio=None, blend_margin=None))
 CONDITIONS = {  # name -> (image perturbation, recording timing, decoder params; None: the default)
     "clean (black background)": (None, None, None),
     "grey 62 DN": (_flat(62), None, None),
@@ -194,6 +196,9 @@ CONDITIONS = {  # name -> (image perturbation, recording timing, decoder params;
     "salt 0.2 %, gate by track jitter (steady_gate 4)": (_salt, None, STEADY),
     "clean, gate by track jitter (steady_gate 4)": (None, None, STEADY),
     "glare beside near LEDs": (lambda k, img, rng: perturb.glare(img, rng)[0], None, None),
+    "clean, uvdar_core's tracker (intensity_ratio, blend_margin None)": (None, None, CORE_TRACKER),
+    "salt 0.2 %, uvdar_core's tracker": (_salt, None, CORE_TRACKER),
+    "glare, uvdar_core's tracker": (lambda k, img, rng: perturb.glare(img, rng)[0], None, CORE_TRACKER),
     "4 % frames lost at random": (_flat(62), perturb.Timing(drop_rate=0.04), None),
     "every 23rd frame lost": (_flat(62), perturb.Timing(drop_every=23), None),
     "5 % frames repeated": (_flat(62), perturb.Timing(repeat_rate=0.05), None),
@@ -243,6 +248,64 @@ def robustness(duration: float) -> list[dict]:
                     "fps_one_core": fps, "naive_fps_one_core": naive, "speed_ratio_to_naive": fps / naive})
         print(f"{name:40s} coverage {out[-1]['coverage']:.3f} wrong {out[-1]['wrong_identity']:.4f} "
               f"fps {fps:.0f} ({fps / naive:.2f}x naive)", flush=True)
+    return out
+
+
+OVERLAP_TRACKERS = {  # name -> tracker
+    "as shipped (intensity_ratio 8, blend_margin 1 px)": TrackerParams(),
+    "uvdar_core's (any blob in the gate, one track a blob)": TrackerParams(intensity_ratio=None,
+                                                                           blend_margin=None),
+}
+
+
+def overlap(duration: float) -> list[dict]:
+    """Two MAVs on one bearing: a neighbour 5 m from the left camera and another 14-17 m
+    behind it, both drifting across the image, their LED clocks at other bits (unsynchronised).
+    Per tracker: the share of frames in which the near MAV is decoded, the median and the 95th
+    percentile of its range error, the share of its estimates more than 1 m off, and of its
+    brightness bounds nearer than it is (``Photometry``, the closed loop's setting)."""
+    from synth_data.photometry import calibrate_photometry
+
+    layout = load_layout()
+    codes = load_codes()
+    near = sc.Target(0, sc.Waypoints(((0.0, -1.0, 5.0, 3.0), (duration, 1.0, 5.0, 3.1))), layout,
+                     clock_offset=0.004)
+    far = sc.Target(3, sc.Waypoints(((0.0, -3.4, 16.0, 3.2), (duration, 3.4, 16.0, 3.4)), yaw=0.7), layout,
+                    clock_offset=0.004 + 7 / 60.0)
+    scene = sc.Scene(observer=sc.Static((0.0, 0.0, 3.0)), rig=default_rig(), targets=(near, far),
+                     codebook=CodeBook(codes))
+    cam = scene.rig["left"]
+    photometry = calibrate_photometry(cam, layout, codes, SensorParams())
+    renderer = AnalyticRenderer(scene, cam, SensorParams(), seed=0)
+    times = np.arange(int(duration * 60)) / 60.0
+    frames = [f for k in range(0, len(times), 120) for f in renderer.render_batch(times[k:k + 120])]
+    out = []
+    for name, tracker in OVERLAP_TRACKERS.items():
+        decoder = UvdarDecoder(cam.model, layout, codes, 60.0, DecoderParams(tracker=tracker),
+                               photometry=photometry)
+        err, bound_near, seen = [], 0, 0
+        for k, f in enumerate(frames):
+            est = decoder.process(f.image, k, f.t)
+            close = np.linalg.norm(f.truth.xyz, axis=1) < 10.0  # the near MAV's LEDs
+            truth = f.truth.xyz[close]
+            if not len(truth) or k < 60:
+                continue
+            rows = np.nonzero(np.isin(est.code, f.truth.code[close]))[0]
+            if not len(rows):
+                continue
+            seen += 1
+            true_range = float(np.linalg.norm(truth.mean(axis=0)))
+            err.append(abs(float(np.linalg.norm(est.position[rows[0]])) - true_range))
+            bound_near += bool(est.range_max[rows[0]] < true_range - 0.3)
+        e = np.array(err)
+        row = {"tracker": name, "frames": len(frames) - 60, "near_decoded": seen / (len(frames) - 60),
+               "median_range_error_m": float(np.median(e)), "p95_range_error_m": float(np.percentile(e, 95)),
+               "off_by_1m": float(np.mean(e > 1.0)), "bound_too_near": bound_near / max(seen, 1)}
+        out.append(row)
+        print(f"overlap, {name}: decoded {row['near_decoded']:.3f} "
+              f"median {row['median_range_error_m']:.2f} m p95 {row['p95_range_error_m']:.2f} m "
+              f">1 m {row['off_by_1m']:.3f} "
+              f"bound too near {row['bound_too_near']:.3f}", flush=True)
     return out
 
 
@@ -321,7 +384,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         r.pop("_errors")
     out = {"results": results, "quick": args.quick, "thesis_mean_error_m": 1.35,
-           "robustness": robustness(duration), "worst_cases": worst_cases(20 if args.quick else 100)}
+           "robustness": robustness(duration), "overlap": overlap(duration),
+           "worst_cases": worst_cases(20 if args.quick else 100)}
     write_result(args.out, out)
     return 0
 

@@ -636,6 +636,19 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                       f"{_f(r['median_relative_error_3_12m'], pct=True)} | "
                       f"{r['lost_reported']} / {r['repeated_reported']} | {r['fps_one_core']:.0f} | "
                       f"{_f(r['speed_ratio_to_naive'])} |" for r in uv["robustness"]]
+        if uv.get("overlap"):
+            lines += ["", "### Two MAVs on one bearing", "",
+                      "A neighbour 5 m from the left camera and another 16 m behind it, drifting across the "
+                      "image together, their LED clocks at other bits (analytic frames, the closed loop's "
+                      "brightness bound): the far one's LEDs light spots a pixel from the near one's, in its "
+                      "dark frames, and blend with them where both are lit. The near MAV's range error, by "
+                      "tracker (`uvdar.track.TrackerParams`):", "",
+                      "| tracker | near MAV decoded | median range error [m] | 95th percentile [m] "
+                      "| > 1 m off | bound nearer than it is |", "|---|---|---|---|---|---|"]
+            lines += [f"| {r['tracker']} | {_f(r['near_decoded'], pct=True)} | "
+                      f"{r['median_range_error_m']:.2f} | {r['p95_range_error_m']:.2f} | "
+                      f"{_f(r['off_by_1m'], pct=True)} | {_f(r['bound_too_near'], pct=True)} |"
+                      for r in uv["overlap"]]
         if uv.get("worst_cases"):
             lines += ["", "Detection alone (`uvdar.detect.find_blobs`, defaults) on 752x480 frames built "
                       "to be expensive, best of the repeats on one core:", "",

@@ -272,12 +272,13 @@ class Fountain:
     startle: Vec  # (N,3) m/s, the sum of the startle velocities a Passive agent has read since
     shown_at: Vec  # (N,) s, when the escape was last shown to it
     over: Mask  # (N,) a Passive agent back with its group after the escape: its Passive mode ends
+    returning: Mask  # (N,) an agent whose Active mode ended, flying back to its group off its line
 
     @staticmethod
     def empty(n: int) -> Fountain:
         return Fountain(np.full((n, 0), -1, np.int64), np.zeros((n, 0, 3)), np.zeros((n, 3)), np.zeros(n),
                         np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
-                        np.full(n, -np.inf), np.zeros(n, bool))
+                        np.full(n, -np.inf), np.zeros(n, bool), np.zeros(n, bool))
 
     def shown(self, v: FountainView, params: FountainParams) -> Mask:
         """Where the escape counts as shown ``(N,)``: shown now, or within ``params.hold`` s."""
@@ -308,7 +309,8 @@ def fountain_read(f: Fountain, start: Mask, position: Vec, velocity: Vec, nbr_id
     where = np.where(sel[..., None], widen(nbr_rel + position[:, None, :], 0.0), widen(f.start, 0.0))
     return replace(f, ids=ids, start=where, ref=np.where(sel, velocity, f.ref), t=np.where(start, t, f.t),
                    side=np.where(sel, 0.0, f.side), startle=np.where(sel, 0.0, f.startle),
-                   shown_at=np.where(start, t, f.shown_at), over=f.over & ~start)
+                   shown_at=np.where(start, t, f.shown_at), over=f.over & ~start,
+                   returning=f.returning & ~start)
 
 
 @dataclass(frozen=True, eq=False)
@@ -332,14 +334,21 @@ class FountainView:
 def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fountain:
     """The lines after a step's mode transitions: an Active agent that knows none draws it
     from its predator to the centroid of its group; a Passive one reads it from the startle of
-    the neighbours that showed it the escape; a Passive one back within ``params.rejoin`` of
-    it after the escape, and every other agent, forgets it (the one back: its escape is over)."""
+    the neighbours that showed it the escape; one whose Active mode has ended keeps its line
+    (``returning``); a Passive or returning one back within ``params.rejoin`` of it after the
+    escape, and every other agent, forgets it (the Passive one back: its escape is over)."""
     f = replace(f, shown_at=np.where(v.shown, v.t, f.shown_at))
     shown = f.shown(v, params)
-    back = v.passive & ~shown & f.known & (f.distance(v.position) < params.rejoin + _REJOINED)
-    knowing = (v.active | v.passive) & ~back
+    # An agent whose Active mode has ended keeps its line and returns like a Passive one after
+    # the escape (its Cohesion would run it into the group from 2 offset off); Active again, it
+    # draws a new line.
+    f = replace(f, side=np.where((v.active & f.returning)[:, None], 0.0, f.side))
+    returning = f.known & ~v.active & ~v.passive
+    back = ((v.passive & ~shown) | returning) & f.known & (f.distance(v.position) < params.rejoin + _REJOINED)
+    knowing = (v.active | v.passive | returning) & ~back
     f = replace(f, ids=np.where(v.passive[:, None], f.ids, -1), side=np.where(knowing[:, None], f.side, 0.0),
-                startle=np.where(v.passive[:, None], f.startle, 0.0), over=f.over | back)
+                startle=np.where(v.passive[:, None], f.startle, 0.0), over=f.over | (back & v.passive),
+                returning=returning & ~back)
     centroid = _centroid(v.position, v.nbr_rel, v.seen)
     draw = v.active & ~f.known
     if draw.any():
@@ -387,7 +396,8 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     drew the line, so that its startle is across the line alone (its neighbours read the line
     from it). Active agents and Passive ones while the escape is shown fly to
     ``params.offset`` m off it, or closer where the nearest MAV they see across the line is
-    farther than ``params.link``; Passive ones after the escape return to ``params.rejoin``.
+    farther than ``params.link``; Passive ones after the escape, and those whose Active mode
+    has ended, return to ``params.rejoin``.
     The target across is ``speed`` until within ``2 speed / gain`` of the distance to fly to,
     then proportional to what is left (the loop's damping ratio is 0.7), reached at ``gain``;
     towards the line it is at most ``rejoin_speed``, and it pushes towards the line only to
@@ -397,7 +407,7 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     startle, towards the line and across it where the agent is on the other side."""
     shown = f.shown(v, params)
     waiting = v.passive & ~f.known & shown & (v.t - f.t <= params.window)
-    fly = (f.known & (v.active | v.passive)) | waiting
+    fly = (f.known & (v.active | v.passive | f.returning)) | waiting
     axes = np.zeros((len(fly), 2, 3))
     if not fly.any():
         return fly, axes, np.zeros_like(v.position)
@@ -406,7 +416,7 @@ def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tup
     across_line = v.seen & (np.einsum("nki,ni->nk", world, f.side) < 0.0)
     gap = np.where(across_line, forces.norm(v.nbr_rel), np.inf).min(axis=1, initial=np.inf)
     tight = gap > params.link
-    after = v.passive & ~shown
+    after = (v.passive & ~shown) | f.returning
     goal = np.where(after, params.rejoin, params.offset)
     goal = np.where(tight & np.isfinite(gap), np.minimum(goal, dist - (gap - params.link)), goal)
     lowest = np.where(after | (tight & np.isfinite(gap)), -params.rejoin_speed, 0.0)

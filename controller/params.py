@@ -321,7 +321,9 @@ class FountainParams:
     off the line at ``rejoin_speed`` and flocks again (the code missing from a few frames, a
     neighbour lost for a moment, is not the end: the escape counts as shown for ``hold`` s
     after the code was last read): the halves close behind the predator
-    without the run-in that the Passive Cohesion would give them from 2 ``offset`` apart. Back
+    without the run-in that the Passive Cohesion would give them from 2 ``offset`` apart (an
+    Active agent whose Active mode ends returns so too, where its Cohesion would run it into
+    its group, and near misses there kick MAVs out of each other's view). Back
     there its escape is over and it turns Normal (else Tmr's t_esc, 30 s, would keep it
     Passive, the Following force (4.5) taking it and the other Passive agents along at up to
     their top speed, away from the MAV that saw the predator, long Normal again).

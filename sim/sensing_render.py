@@ -120,11 +120,14 @@ class UvdarRenderSensing(UvdarModelSensing):
         self.rig = rig
         self.scenes, self.renderers, self.decoders = [], [], []
         photometry = rig_photometry(SensorParams()) if sc_.spec.uvdar_photometry else None
+        # LED clocks run a random part of a bit ahead of the cameras, away from the bit edges (an
+        # exposure across an edge reads half a bit: the tolerated bit error), and each vehicle's
+        # sequence starts at its own bit (their clocks are not synchronised).
         offsets = rng.uniform(0.3, 0.7, n + 1) / FPS
+        start = rng.spawn(1)[0].integers(0, max(len(b) for b in codes.bits), n + 1)  # its own stream
+        offsets = offsets + start / FPS
         for i in range(n):
             others = [j for j in range(n) if j != i]
-            # LED clocks run a random part of a bit ahead of the cameras, away from the bit
-            # edges (an exposure across an edge reads half a bit: the tolerated bit error).
             targets = [sc.Target(int(self.identity[j]), Recorded(self.history, j), layout,
                                  clock_offset=offsets[j]) for j in others]
             targets.append(sc.Target(int(self.book.predator_target), Recorded(self.history, n), layout,

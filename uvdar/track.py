@@ -60,12 +60,24 @@ class TrackerParams:
     steady_gate: float | None = None  # beyond uvdar_core: a track's gate shrinks to this many of its
     # RMS innovations (never below min_gate): salt noise stays out of a steady LED's track. None: ``gate``
     min_gate: float = 3.0  # px
+    intensity_ratio: float | None = 8.0  # beyond uvdar_core: a blob more than this many times dimmer or
+    # brighter than a track's last sighting is not its marker. A far vehicle's LEDs behind a near one's
+    # light its spot in the near one's dark frames, and its bits turned to noise. None: any blob
+    blend_margin: float | None = 1.0  # beyond uvdar_core: px; a dark track whose prediction lies within
+    # a matched blob's radius (sqrt(area / pi)) and this margin is lit by it: spots a few px apart
+    # (one vehicle's LEDs, or two vehicles on one bearing) blend into one blob when both are on, and
+    # the track left out read a dark bit in its code. None: a blob lights one track
 
     def __post_init__(self) -> None:
         if not (self.gate > 0 and self.min_gate > 0 and self.max_jitter > 0 and 0 < self.smoothing <= 1):
             raise ValueError("TrackerParams.gate, min_gate, max_jitter must be positive, smoothing in (0, 1]")
         if self.steady_gate is not None and not self.steady_gate > 0:
             raise ValueError(f"TrackerParams.steady_gate must be positive or None, got {self.steady_gate}")
+        if self.blend_margin is not None and not self.blend_margin >= 0:
+            raise ValueError(f"TrackerParams.blend_margin must be >= 0 or None, got {self.blend_margin}")
+        if self.intensity_ratio is not None and not self.intensity_ratio >= 1:
+            raise ValueError(f"TrackerParams.intensity_ratio must be >= 1 or None, "
+                             f"got {self.intensity_ratio}")
         if self.max_missed < 0 or self.history < 1 or self.max_tracks < 1:
             raise ValueError("TrackerParams.max_missed must be >= 0, history and max_tracks >= 1")
 
@@ -148,16 +160,24 @@ class MarkerTracker:
                 gate = np.clip(p.steady_gate * np.sqrt(self.jitter2), p.min_gate, p.gate)
             r, c, dist, simple = kernels.gated_pairs(self.uv, self.velocity, self.last_seen, frame, blobs.uv,
                                                      gate)
+            if p.intensity_ratio is not None and len(r):
+                # Fewer pairs contend less: an unambiguous set stays so.
+                ratio = np.asarray(blobs.intensity, dtype=np.float64)[c] / np.maximum(self.intensity[r], 1e-9)
+                like = (ratio * p.intensity_ratio >= 1.0) & (ratio <= p.intensity_ratio)
+                r, c, dist = r[like], c[like], dist[like]
             if len(r) and not simple:  # markers contend for tracks: the optimal assignment
                 rows_in, cols_in, sub = kernels.pair_matrix(r, c, dist, len(self), len(blobs), 1e6)
                 r_opt, c_opt = linear_sum_assignment(sub)
                 good = sub[r_opt, c_opt] < 1e6
                 r, c = rows_in[r_opt[good]], cols_in[c_opt[good]]
+            before = self.intensity.copy()
             if len(r):
                 matched = kernels.apply_matches(self.uv, self.velocity, self.last_seen, self.intensity,
                                                 self.jitter2, self.hits, self.bits, r, c, blobs.uv,
                                                 np.asarray(blobs.intensity, dtype=np.float64), frame, col,
                                                 p.alpha, p.beta, p.smoothing)
+            if p.blend_margin is not None and matched.any():
+                self._light_blended(frame, col, blobs, matched, r, c, before)
         alive = frame - self.last_seen <= p.max_missed
         if not alive.all():
             self._keep(alive)
@@ -176,6 +196,33 @@ class MarkerTracker:
             for name in _FIELDS:
                 setattr(self, name, np.concatenate([getattr(self, name), rows[name]]))
             self._next_id += k
+
+    def _light_blended(self, frame: int, col: int, blobs: Blobs, matched: NDArray[np.bool_],
+                       r: NDArray[np.int64], c: NDArray[np.int64], before: Vec) -> None:
+        """Light the tracks left dark this frame whose prediction lies within a matched blob
+        (``TrackerParams.blend_margin``) not too dim to hold their spot (``intensity_ratio``);
+        they keep their predicted path, and the track matched to a blend keeps its intensity
+        (``before`` the frame): the blend's is several spots' (its range bound, its gate)."""
+        dark = np.nonzero(self.last_seen != frame)[0]
+        if not len(dark):
+            return
+        lit = np.nonzero(matched)[0]
+        dt = (frame - self.last_seen[dark]).astype(np.float64)
+        pred = self.uv[dark] + self.velocity[dark] * dt[:, None]
+        radius = np.sqrt(np.asarray(blobs.area[lit], dtype=np.float64) / np.pi) + self.params.blend_margin
+        inside = np.linalg.norm(pred[:, None, :] - blobs.uv[lit][None, :, :], axis=2) <= radius[None, :]
+        if self.params.intensity_ratio is not None:  # a blend holds the track's spot: as bright at least
+            bright = np.asarray(blobs.intensity, dtype=np.float64)[lit]
+            inside &= bright[None, :] * self.params.intensity_ratio >= self.intensity[dark][:, None]
+        blended = lit[inside.any(axis=0)]
+        inside = inside.any(axis=1)
+        rows = dark[inside]
+        owner = r[np.isin(c, blended)]
+        self.intensity[owner] = before[owner]
+        self.uv[rows] = pred[inside]
+        self.last_seen[rows] = frame
+        self.bits[rows, col] = 1
+        self.hits[rows] += 1
 
     def _keep(self, rows: NDArray[np.bool_]) -> None:
         for name in _FIELDS:

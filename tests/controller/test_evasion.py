@@ -357,10 +357,9 @@ def test_an_active_agent_draws_the_line_from_the_predator_to_its_group_on_its_ow
     on = evasion.fountain_update(evasion.Fountain.empty(1), _view((0, 0, 5), [(-3.0, 0, 0), (3.0, 0, 0)],
                                                                   active=True, predator=(20.0, 0, 5)), F)
     np.testing.assert_allclose(on.side[0], [0.0, -1.0, 0.0])  # heading -x: left is -y
-    # The line, once drawn, is kept while Active and forgotten in Normal mode.
+    # The line, once drawn, is kept while Active (in Normal mode: the next test).
     later = evasion.fountain_update(f, replace(v, predator=np.array([[10.0, 3.0, 5.0]])), F)
     np.testing.assert_allclose(later.side, f.side)
-    assert not evasion.fountain_update(f, replace(v, active=np.array([False])), F).known[0]
 
 
 def test_a_passive_agent_reads_the_line_from_the_startle_of_the_neighbour_that_showed_it():
@@ -466,6 +465,30 @@ def test_after_the_escape_a_passive_agent_flocks_again_once_back_at_the_rejoin_d
     again = evasion.fountain_read(back, np.array([True]), np.zeros((1, 3)), np.zeros((1, 3)),
                                   np.array([[1]]), np.zeros((1, 1, 3)), np.array([[True]]), 2.0)
     assert not again.over[0]  # a new escape shown
+
+
+def test_an_agent_whose_active_mode_ends_returns_to_its_group_off_its_line():
+    # It startled to the offset on +y of the x axis; Normal again (the predator gone), it keeps
+    # its line and closes at the rejoin speed across it (its Cohesion would run it into its
+    # group), flocks once back at the rejoin distance, and draws a new line if Active again.
+    f = replace(evasion.Fountain.empty(1), side=np.array([[0.0, 1.0, 0.0]]), ref=np.array([[0.5, 0.0, 0.0]]))
+    far = _view((0.0, F.offset, 5.0), np.zeros((0, 3)))  # neither Active nor Passive
+    g = evasion.fountain_update(f, far, F)
+    assert g.known[0] and g.returning[0] and not g.over[0]
+    fly, axes, force = evasion.fountain_flight(g, far, F)
+    assert fly[0]
+    np.testing.assert_allclose(axes[0], [[0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])  # across the line only
+    np.testing.assert_allclose(force[0], [0.0, -F.gain * F.rejoin_speed, 0.0])
+    near = _view((0.0, F.rejoin + 0.1, 5.0), np.zeros((0, 3)))
+    back = evasion.fountain_update(g, near, F)
+    assert not back.known[0] and not back.returning[0]
+    assert not evasion.fountain_flight(back, near, F)[0][0]  # it flocks
+    # Active again on the way back: the predator now ahead on +y, the agent on its line.
+    anew = evasion.fountain_update(g, _view((0.0, F.offset, 5.0), [(0.0, -2 * F.offset, 0.0)], active=True,
+                                            predator=(0.0, 20.0, 5.0)), F)
+    assert not anew.returning[0]
+    np.testing.assert_allclose(anew.base[0], [0.0, 0.0, 5.0])  # its group's centroid now
+    np.testing.assert_allclose(anew.side[0], [1.0, 0.0, 0.0])  # the left of the heading -y
 
 
 def test_the_code_missing_for_a_moment_is_not_the_end_of_the_escape():

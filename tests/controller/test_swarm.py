@@ -133,8 +133,10 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
     if params.has_escape:
         assert len(seen_modes) >= 2  # the run went through transitions
     if slide == "fountain":
-        # Active agents drew the line; without communication Passive ones read it too
-        assert {m.value for m in flew} >= ({"active"} if communication else {"active", "passive"})
+        # Active agents drew the line and flew it back once Normal again; without communication
+        # Passive ones read it too
+        assert {m.value for m in flew} >= ({"active", "normal"} if communication else
+                                           {"active", "normal", "passive"})
 
 
 def test_braking_pushes_apart_only_what_closes_too_fast():

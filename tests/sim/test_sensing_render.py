@@ -198,21 +198,21 @@ def test_render_sensing_all_escaping_at_once_keeps_the_swarm_apart():
 
 @pytest.mark.slow
 def test_render_sensing_passive_mavs_rejoining_do_not_meet():
-    """Table A.2 (one MAV sees the predator by states sharing, no communication), seed 6: two
-    MAVs in Passive mode rejoin head-on 20 s after the escape, each localising the other to
-    0.1 m, closing at 3.7 m/s. The thesis' Separation (2.10)-(2.13) alone let them meet (0.49 m
-    apart); the scenario's braking term kept them 2.3 m apart with the thesis' two fisheyes,
-    1.6 m with the scenario's three (the runs part from the escape on)."""
+    """Table A.2 (one MAV sees the predator by states sharing, no communication), seed 6: the
+    halves of the group close again 10-15 s after the escape, each MAV localising the others
+    to 0.1 m; a MAV back with its group flocks Normal while one across the line still
+    returns. The thesis' Separation (2.10)-(2.13) decelerates by at most 0.7 m/s^2 from 5 m to
+    2 m; with the scenario's braking term the closest pair here is 2.2 m apart."""
     m = _escape_without_contact("four-uvdar-onestates-nocomm", seed=6, duration=39.0)
     assert m["min_dist_agents"] > 1.5
 
 
 @pytest.mark.slow
 def test_render_sensing_head_on_pass_is_seen_by_the_back_camera():
-    """Table A.1 seed 5: two Active MAVs pass head-on, each 3-5 deg inside the 13 deg wedge
-    ahead and behind where neither side fisheye images the other; with the thesis' rig they
-    met (0.60 m apart). The scenarios' third fisheye facing back sees the MAV behind:
-    3.05 m apart."""
+    """Table A.1 seed 5: the thesis' two side fisheyes leave a 13 deg wedge ahead and behind
+    where neither images a MAV, and MAVs passing head-on inside it met (0.6 m). The scenarios'
+    third fisheye facing back sees the MAV behind: the closest pair is 3.5 m apart (2.3 m
+    with the thesis' rig in this run)."""
     m = _escape_without_contact("four-uvdar-onestates-comm", seed=5, duration=40.0)
     assert m["min_dist_agents"] > 1.5
 
@@ -243,6 +243,27 @@ def test_render_sensing_differences_its_own_tracks_under_tracking_kalman():
     assert Simulation(parse(data), seed=0).sensing.trackers is None
     data.update(sensing="model")
     assert Simulation(parse(data), seed=0).sensing.trackers is not None
+
+
+def test_each_vehicles_led_clock_starts_its_sequence_at_its_own_bit():
+    """LED clocks are not synchronised: a vehicle's sequence starts at a random bit, a random
+    part of a bit ahead of the cameras away from the bit edges, the same in every observer's
+    scene. In phase, every switch to the active-mode code at a given time would be read after
+    the same delay in every seed."""
+    from sim.sensing_render import FPS
+
+    data = yaml.safe_load((BUILTIN_DIR / "six-states-one-nocomm.yaml").read_text())
+    data.update(sensing="render")
+    sensing = Simulation(parse(data), seed=3).sensing
+    offsets = {}
+    for scene, others in sensing.scenes:
+        for j, target in zip(others, scene.targets):
+            offsets.setdefault(j, set()).add(target.clock_offset)
+        assert len(scene.targets) == len(others) + 1  # and the predator
+    assert all(len(v) == 1 for v in offsets.values())  # one clock per vehicle
+    bits = np.array([next(iter(v)) for v in offsets.values()]) * FPS
+    assert np.all((bits % 1.0 > 0.3) & (bits % 1.0 < 0.7))
+    assert len(set(np.floor(bits).astype(int))) > 1  # six vehicles, not all at one bit
 
 
 def test_the_scenario_picks_the_rig_of_both_uvdar_sensings():

@@ -107,6 +107,42 @@ def test_a_steady_track_s_gate_can_shrink_to_keep_noise_out(steady_gate, noise_t
         TrackerParams(steady_gate=0.0)
 
 
+@pytest.mark.parametrize(("ratio", "taken"), [(None, True), (8.0, False)])
+def test_a_far_marker_behind_a_near_one_does_not_light_its_dark_frames(ratio, taken):
+    """A near LED (2000 DN) tracked for 20 frames; in a frame it is dark, a far vehicle's LED
+    behind it, 1 px off and 20 times dimmer, lights: it joins the near track (bit 1, an error
+    in its code) unless a blob that much dimmer than the track's last sighting is another
+    marker's (its own track)."""
+    tracker = MarkerTracker(TrackerParams(intensity_ratio=ratio))
+    one = lambda uv, dn: Blobs(np.array([uv], float), np.array([dn]), np.ones(1, dtype=np.int64))  # noqa: E731
+    for k in range(20):
+        tracker.update(k, one([300.0, 200.0], 2000.0))
+    tracker.update(20, one([301.0, 200.0], 100.0))
+    assert tracker.tracks[0].bits[-1] == int(taken) and len(tracker) == (1 if taken else 2)
+    tracker.update(21, one([300.0, 200.0], 1200.0))  # within the ratio: its own marker, dimmer
+    assert tracker.tracks[0].bits[-1] == 1
+    with pytest.raises(ValueError, match="intensity_ratio"):
+        TrackerParams(intensity_ratio=0.5)
+
+
+@pytest.mark.parametrize(("margin", "lit"), [(None, False), (1.0, True)])
+def test_two_spots_blended_into_one_blob_light_both_tracks(margin, lit):
+    """Two LEDs 5 px apart tracked apart; in a frame they blend into one blob of 20 px^2 between
+    them (both on): the assignment gives it to one track, and the other reads a dark bit unless
+    a blob whose radius and ``blend_margin`` cover its prediction lights it. A dim blob (a far
+    LED behind) lights no bright track."""
+    tracker = MarkerTracker(TrackerParams(blend_margin=margin))
+    two = Blobs(np.array([[300.0, 200.0], [305.0, 200.0]]), np.array([2000.0, 700.0]), np.array([9, 9]))
+    for k in range(20):
+        tracker.update(k, two)
+    tracker.update(20, Blobs(np.array([[302.0, 200.0]]), np.array([2900.0]), np.array([20])))
+    assert [t.bits[-1] for t in tracker.tracks] == [1, int(lit)]
+    tracker.update(21, Blobs(np.array([[303.0, 200.0]]), np.array([50.0]), np.array([20])))
+    assert [t.bits[-1] for t in tracker.tracks][:2] == [0, 0]  # a far LED's own track, not theirs
+    with pytest.raises(ValueError, match="blend_margin"):
+        TrackerParams(blend_margin=-1.0)
+
+
 def test_cyclic_matching_identifies_every_code_from_any_phase_with_one_error():
     codes = load_codes()
     matcher = SequenceMatcher(codes, max_errors=1)
