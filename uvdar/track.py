@@ -170,7 +170,7 @@ class MarkerTracker:
                 r_opt, c_opt = linear_sum_assignment(sub)
                 good = sub[r_opt, c_opt] < 1e6
                 r, c = rows_in[r_opt[good]], cols_in[c_opt[good]]
-            before = self.intensity.copy()
+            before = self.intensity.copy() if p.blend_margin is not None else None  # for _light_blended
             if len(r):
                 matched = kernels.apply_matches(self.uv, self.velocity, self.last_seen, self.intensity,
                                                 self.jitter2, self.hits, self.bits, r, c, blobs.uv,
