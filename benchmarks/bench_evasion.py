@@ -5,8 +5,9 @@ six-MAV tables, the UVDAR sensor model for the four-MAV ones; ``--render`` adds 
 sensing for the four-MAV tables), the obstacle worlds, and the all-see tables with a faster
 predator (4.5 and 6 m/s against the MAVs' 2 m/s), each with the escape direction of (4.1)
 (``escape.lateral: null``) and with the lateral escape of ``controller.params.LateralParams``
-(``escape.lateral: {}``), and where the scenario ships the guard (``EscapeParams.guard``, with
-``min_gain``) the lateral escape with the thesis' trigger (4.4.1) and gain (4.2) as well;
+(as the scenario ships it: ``escape.lateral: {commit_margin: 1.0}`` in 5.7, ``{}`` elsewhere),
+and where the scenario ships the guard (``EscapeParams.guard``, with ``min_gain``) the lateral
+escape with the thesis' trigger (4.4.1) and gain (4.2) as well;
 where it ships the fountain (``controller.params.FountainParams``), the rows (4.1) and lateral
 without it, and the fountain as shipped against the thesis' escape ((4.1), (4.4.1), (4.2), no
 fountain); everything else as shipped. Per row: the closest approach to the predator (the minimum over
@@ -24,6 +25,7 @@ scenario A, in every sensing, and the variant V of B, with the seeds of ``--out`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -59,11 +61,14 @@ FOUNTAIN = {"fountain": {},
 
 
 def variants(scenario: str) -> dict[str, dict]:
-    """The rows' escape settings for ``scenario``."""
+    """The rows' escape settings for ``scenario``; its lateral rows fly the lateral escape as
+    the scenario ships it (``LateralParams()`` where it ships none)."""
     esc = load_sim_scenario(scenario).params.escape
+    shipped = {} if esc.lateral is None else dataclasses.asdict(esc.lateral)
     if esc.fountain is not None:
         return {**VARIANTS, **FOUNTAIN}
-    return {**VARIANTS, **(GUARDLESS if esc.guard is not None else {})}
+    rows = {**VARIANTS, **(GUARDLESS if esc.guard is not None else {})}
+    return {k: {**v, "lateral": shipped} if v.get("lateral") == {} else v for k, v in rows.items()}
 
 
 def _model(scenario: str) -> str | None:

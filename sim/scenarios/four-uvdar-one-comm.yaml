@@ -38,6 +38,11 @@ tracking: kalman
 # Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
 # the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
 # along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
+# It keeps the side of the predator's line it has taken (LateralParams.commit_margin): the MAV that
+# sees the predator starts near its line, and choosing the side afresh at every step it swung from
+# one side to the other with its neighbours' mean offset and fled along the line (render sensing,
+# 2.96 m closest in 20 runs, 4.13 m with the side kept). `lateral: {commit_margin: null}` chooses
+# it afresh.
 # Beyond the thesis: the MAV that sees the predator turns Active when the predator is within
 # d_E1 of a neighbour it localises, not only of itself (EscapeParams.guard), and so reports it to
 # the others while it is still about d_E1 from them: here it is the corner farthest from the
@@ -49,7 +54,7 @@ tracking: kalman
 params_override:
   braking: {}
   escape:
-    lateral: {}
+    lateral: {commit_margin: 1.0}
     guard: 10.0
     min_gain: 1.0
 # Beyond the thesis: a third UV fisheye facing back (uvdar.camera.named_rig). The two side

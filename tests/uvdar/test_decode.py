@@ -340,6 +340,49 @@ def test_vehicles_sharing_the_active_code_are_told_apart():
         assert np.linalg.norm(est.position[k] - centre) < 0.15 * np.linalg.norm(centre)
 
 
+FOUR_SWITCHING = [(-1.0, 4.5, 0.0), (1.5, 5.0, 0.0), (-4.0, 3.0, 0.0), (3.5, 2.0, 0.2)]  # body frame, m
+
+
+def misplaced_identities(params: DecoderParams) -> tuple[int, int]:
+    """Four MAVs 3.6-5.3 m from the left camera, their clocks at bits 3, 7, 11 and 2, switch
+    to the active-mode code at 1 s: how many estimates of a MAV's own identity the decoder
+    gives over 2 s, and how many of them lie more than 30 % of the range off that MAV."""
+    from synth_data import scene as sc
+    from uvdar.camera import default_rig
+    from uvdar.markers import CodeBook
+
+    codes = load_codes(bit_rate=60.0)
+    layout, rig = load_layout(), default_rig()
+    cam = rig["left"]
+    targets = tuple(sc.Target(k, sc.Static(p), layout, clock_offset=(bit + 0.4) / 60, active_from=1.0)
+                    for k, (p, bit) in enumerate(zip(FOUR_SWITCHING, (3, 7, 11, 2))))
+    scene = sc.Scene(observer=sc.Static((0.0, 0.0, 0.0)), rig=rig, targets=targets, codebook=CodeBook(codes))
+    true = cam.body_to_camera(np.array(FOUR_SWITCHING))
+    dec = UvdarDecoder(cam.model, layout, codes, 60.0, params)
+    count = off = 0
+    for k, f in enumerate(AnalyticRenderer(scene, cam, seed=0).render_batch(np.arange(1, 121) / 60.0)):
+        est = dec.process(f.image, k, f.t)
+        for j in np.nonzero(est.target < len(FOUR_SWITCHING))[0]:
+            centre = true[int(est.target[j])]
+            count += 1
+            off += np.linalg.norm(est.position[j] - centre) > 0.3 * np.linalg.norm(centre)
+    return count, int(off)
+
+
+def test_a_marker_changing_to_the_active_code_does_not_name_another_vehicle():
+    """While a MAV's LEDs change to f_AM its markers' code windows mix the two codes and match
+    other MAVs' codes for a few frames; counted with that MAV's own markers they spread its
+    estimate over tens of degrees (a range of decimetres: a Separation kick in the loop).
+    A marker known as one vehicle's counts as another's only after ``recode_frames``."""
+    from uvdar.markers import CodeBook
+
+    shared = (CodeBook(load_codes(bit_rate=60.0)).active_target,)
+    count, off = misplaced_identities(DecoderParams(shared_targets=shared))
+    assert count >= 120 and off == 0  # the four MAVs estimated in most frames before the switch
+    _, off_at_once = misplaced_identities(DecoderParams(shared_targets=shared, recode_frames=None))
+    assert off_at_once > 0
+
+
 def test_rig_fusion_does_not_triangulate_two_single_spots():
     """Straight ahead both fisheyes see one spot of a MAV 1.5 m away; each puts it at the
     decoder's default range (8 m, 6 m spread). Their 0.2 m baseline must not make that a
