@@ -82,11 +82,11 @@ class DecoderParams:
     instance_gate: float = 60.0  # px, a new marker of a shared code joins a vehicle this close
     origin_frames: int = 12  # frames a marker must show one target's code to be that target's
     # Beyond uvdar_core: a marker that is one vehicle's (origin_frames of its code) counts as
-    # another unshared target only after this many frames of that one's code in a row: a code
-    # switching to f_AM passes through windows that match other vehicles' codes for up to ~10
-    # frames, and those markers, counted with the other vehicle's own, give it a spread of tens
-    # of degrees (a range of decimetres). None: every frame's code counts.
-    recode_frames: int | None = 12
+    # another unshared target only once it is that one's (origin_frames of its code in a row): a
+    # code switching to f_AM passes through windows that match other vehicles' codes for up to
+    # ~10 frames, and those markers, counted with the other vehicle's own, give it a spread of
+    # tens of degrees (a range of decimetres). False: every frame's code counts.
+    keep_names: bool = True
 
 
     def detect_params(self) -> DetectParams:
@@ -168,8 +168,8 @@ class UvdarDecoder:
     the blob through the change of code); a marker first seen with the shared code joins
     the nearest labelled marker of that code within ``instance_gate`` px, or starts a new
     vehicle with a fresh negative label; a marker known as one vehicle's names another only
-    after ``recode_frames`` of its code (a change of code passes through other vehicles'
-    codes). One estimate per (target, instance). With a
+    after ``origin_frames`` of its code (``keep_names``: a change of code passes through other
+    vehicles' codes). One estimate per (target, instance). With a
     ``photometry`` of the camera, each estimate carries an upper bound on its range from its
     brightest marker (``TargetEstimates.range_max``; inf without).
     """
@@ -311,7 +311,7 @@ class UvdarDecoder:
         self._streak = {k: v for k, v in self._streak.items() if k in live}
         self._label = {k: v for k, v in self._label.items() if k in live}
         by_target: dict[int, list[int]] = {}
-        recode = self.params.recode_frames
+        keep = self.params.keep_names
         for i, tgt in zip(sel.tolist(), target.tolist()):
             if tgt not in shared:
                 # Only a code read for a while names the marker's vehicle: a marker
@@ -323,8 +323,8 @@ class UvdarDecoder:
                 if run >= self.params.origin_frames:
                     self._origin[tid] = tgt
                     self._label.pop(tid, None)
-                if recode is not None and self._origin.get(tid, tgt) != tgt and run < recode:
-                    continue  # another vehicle's marker in a change of code (recode_frames)
+                if keep and self._origin.get(tid, tgt) != tgt:
+                    continue  # another vehicle's marker in a change of code (keep_names)
             by_target.setdefault(tgt, []).append(i)
         pred = self.tracker.predict(self.clock.slot)
         groups: dict[tuple[int, int], list[int]] = {}

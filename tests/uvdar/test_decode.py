@@ -373,13 +373,13 @@ def test_a_marker_changing_to_the_active_code_does_not_name_another_vehicle():
     """While a MAV's LEDs change to f_AM its markers' code windows mix the two codes and match
     other MAVs' codes for a few frames; counted with that MAV's own markers they spread its
     estimate over tens of degrees (a range of decimetres: a Separation kick in the loop).
-    A marker known as one vehicle's counts as another's only after ``recode_frames``."""
+    A marker known as one vehicle's counts as another's only once it is that one's (``keep_names``)."""
     from uvdar.markers import CodeBook
 
     shared = (CodeBook(load_codes(bit_rate=60.0)).active_target,)
     count, off = misplaced_identities(DecoderParams(shared_targets=shared))
     assert count >= 120 and off == 0  # the four MAVs estimated in most frames before the switch
-    _, off_at_once = misplaced_identities(DecoderParams(shared_targets=shared, recode_frames=None))
+    _, off_at_once = misplaced_identities(DecoderParams(shared_targets=shared, keep_names=False))
     assert off_at_once > 0
 
 
