@@ -26,9 +26,10 @@ so the runs land in ``--work`` and an interrupted study resumes.
   single spots (``uvdar_photometry``), and predator detection by the CNN against the
   predator's UVDAR code.
 
-Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR] [--no-render]``
+Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR] [--no-render] [--keep A,B]``
 (``--no-render`` keeps the render-sensing sections of an existing ``--out``: the runs that
-take most of the study's time.)
+take most of the study's time; ``--keep`` keeps the sections it names, of ``SECTIONS``. The
+result lists the sections kept, and the report says so.)
 """
 
 from __future__ import annotations
@@ -78,6 +79,8 @@ COMPARISONS = {  # question -> (metric, [(A, B), ...]) compared as tables
 }
 RENDER_TABLES = ("5.5", "5.6", "5.7", "5.8", "A.1", "A.2")  # run again with render sensing
 RENDER_GRIDS = ("sensing_model_vs_render", "render_memory", "render_photometry", "predator_cnn_vs_uvdar")
+# The render-sensing sections that --keep can take from an existing --out instead of running them.
+SECTIONS = ("chapter5_render", "chapter5_render_thesis", "obstacles_render") + RENDER_GRIDS
 THESIS_NAMES = ("t_s", "t_d", "t_e", "t_r")
 
 
@@ -173,8 +176,9 @@ def grid_summary(results: pd.DataFrame, key: str, metrics: tuple[str, ...]) -> l
 # The thesis' escape: the shipped escape scenarios fly the lateral escape
 # (controller.params.LateralParams), Tables 5.7 and A.1 the guard and the gain floor
 # (EscapeParams.guard, min_gain), Tables 5.8 and A.2 the guard and the fountain
-# (FountainParams). The render-sensing runs fly (4.1), (4.4.1) and (4.2)
-# (bench_evasion.py compares them under render sensing too).
+# (FountainParams). The render-sensing runs of chapter 5 and of the grids fly (4.1), (4.4.1)
+# and (4.2) (bench_evasion.py compares them under render sensing too); the obstacle worlds'
+# render runs fly each variant as it is named.
 THESIS_DIRECTION = (("params_override.escape.lateral", None), ("params_override.escape.guard", None),
                     ("params_override.escape.min_gain", None), ("params_override.escape.fountain", None))
 THESIS_FORCES_AND_RIG = (("params_override.braking", None), ("uvdar_rig", "left-right")) + THESIS_DIRECTION
@@ -235,7 +239,9 @@ def obstacle_study(seeds: list[int], render_seeds: list[int], work: Path, worker
             for name, extra in variants.items():
                 if render and name not in OBSTACLE_RENDER:
                     continue
-                for t in tasks(scenario, render_seeds if render else seeds, render=render, extra=extra):
+                # Each variant as it is named: "as shipped" flies the shipped escape in render too.
+                for t in tasks(scenario, render_seeds if render else seeds, render=render, extra=extra,
+                               thesis_escape=False):
                     variant[t.key] = name
                     todo.append(t)
         res = run_sweep(todo, work / f"obstacles_{label}", workers=workers)
@@ -244,13 +250,14 @@ def obstacle_study(seeds: list[int], render_seeds: list[int], work: Path, worker
 
 
 def tasks(scenario: str, seeds: list[int], key: str | None = None, values: list | None = None,
-          render: bool = False, extra: tuple = ()) -> list[Task]:
+          render: bool = False, extra: tuple = (), thesis_escape: bool = True) -> list[Task]:
     """Runs of ``scenario`` over ``seeds`` (and ``key`` over ``values``), with the overrides
     ``extra``. UVDAR scenarios run the fitted UVDAR sensor model unless the grid sets the
-    sensing or ``render``: their default, render sensing, costs about half a minute a run."""
+    sensing or ``render``: their default, render sensing, costs about half a minute a run;
+    ``render`` runs fly the thesis' escape (``THESIS_DIRECTION``) unless not ``thesis_escape``."""
     base = (("sensing", "model"),) if "uvdar" in scenario and key != "sensing" and not render else ()
     base += tuple(extra)
-    if render and THESIS_DIRECTION[0] not in base:
+    if render and thesis_escape and THESIS_DIRECTION[0] not in base:
         base += THESIS_DIRECTION
     if key is None:
         return [Task(scenario, s, base) for s in seeds]
@@ -318,31 +325,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/bench_study.json"))
     ap.add_argument("--no-render", action="store_true",
                     help="skip every render-sensing run and keep those sections of an existing --out")
+    ap.add_argument("--keep", default="",
+                    help="comma-separated sections of an existing --out kept, not run: "
+                         + ", ".join(SECTIONS))
     args = ap.parse_args(argv)
-    kept, kept_beyond, kept_obstacle_render = {}, {}, None
-    if args.no_render and args.out.is_file():
+    keep = set(SECTIONS) if args.no_render else set(filter(None, args.keep.split(",")))
+    if unknown := sorted(keep - set(SECTIONS)):
+        ap.error(f"--keep: no section {', '.join(unknown)} (sections: {', '.join(SECTIONS)})")
+    old: dict = {}
+    if keep:
         import json
 
+        if not args.out.is_file():
+            ap.error(f"--keep and --no-render keep sections of --out, and there is no {args.out}")
         old = json.loads(args.out.read_text())
-        kept = {k: old[k] for k in ("chapter5_render", "chapter5_render_seeds", "chapter5_render_thesis")
-                if k in old}
-        kept_beyond = {k: v for k, v in old.get("beyond", {}).items()
-                       if k.split("_scenario")[0] in RENDER_GRIDS}
-        kept_obstacle_render = old.get("obstacles", {}).get("render")
     n = 5 if args.quick else args.seeds
     seeds = list(range(n))
     start = time.perf_counter()
     ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
     res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
     study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
-    if args.no_render:
-        study.update(kept)
+    render_seeds = seeds[:1] if args.quick else seeds
+    ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
+    if "chapter5_render" in keep:
+        study.update({k: old[k] for k in ("chapter5_render", "chapter5_render_seeds") if k in old})
     else:
-        render_seeds = seeds[:1] if args.quick else seeds
-        ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
         res_r = run_sweep(ch5r, args.work / "chapter5_render", workers=args.workers)
         study["chapter5_render"] = side_by_side(res_r, RENDER_TABLES)
         study["chapter5_render_seeds"] = render_seeds
+    if "chapter5_render_thesis" in keep:
+        study.update({k: old[k] for k in ("chapter5_render_thesis",) if k in old})
+    else:
         # The same runs with the thesis' forces and rig: without the scenarios' braking term
         # (controller.params.BrakingParams) and back camera, both beyond the thesis.
         ch5t = [Task(t.scenario, t.seed, t.overrides + THESIS_FORCES_AND_RIG) for t in ch5r]
@@ -393,8 +406,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     study["beyond"] = {}
     for name, (scenario, key, values, metrics, *extra) in grids.items():
-        if args.no_render and name in RENDER_GRIDS:
-            study["beyond"].update({k: v for k, v in kept_beyond.items() if k.startswith(name)})
+        if name in keep:
+            study["beyond"].update({k: v for k, v in old.get("beyond", {}).items()
+                                    if k in (name, name + "_scenario")})
             continue
         run_seeds = few if name == "swarm_size" else seeds
         render = name in ("render_memory", "render_photometry")
@@ -409,11 +423,12 @@ def main(argv: list[str] | None = None) -> int:
         study["beyond"][name + "_scenario"] = {"scenario": scenario, "seeds": run_seeds}
     study["obstacles"] = obstacle_study(list(range(5 if args.quick else args.obstacle_seeds)),
                                         seeds[:1] if args.quick else seeds[:10], args.work, args.workers,
-                                        with_render=not args.no_render)
-    if args.no_render and kept_obstacle_render is not None:
-        study["obstacles"]["render"] = kept_obstacle_render
+                                        with_render="obstacles_render" not in keep)
+    if "obstacles_render" in keep and "render" in old.get("obstacles", {}):
+        study["obstacles"]["render"] = old["obstacles"]["render"]
     study["wall_s"] = time.perf_counter() - start
     study["quick"] = args.quick
+    study["kept"] = sorted(keep)  # sections taken as they were from an earlier --out
     write_result(args.out, study)
     plot(study, args.out.with_suffix(".png"))
     return 0

@@ -109,13 +109,13 @@ def _obstacle_tables(obst: dict) -> list[str]:
         "back camera and `obstacle.slide_escape: 0.5` (an Active MAV within r_O of an obstacle "
         "slides along `v + 0.5 s F_E`, off the predator's path); \"thesis' slide\" takes the "
         "last away. Every scenario as shipped flies the lateral escape (`escape.lateral`, beyond the "
-        "thesis; \"thesis' controller\" is (4.1)); the render runs fly (4.1). Contact: closer "
+        "thesis; \"thesis' controller\" is (4.1)), under render sensing too. Contact: closer "
         "than the two radii (0.35 + 0.5 m to the predator, 0.7 m between MAVs, 0.35 m to an "
         "obstacle).",
     ]
     for label, seeds in (("model", obst["seeds"]), ("render", obst["render_seeds"])):
         sensing = ("Fitted UVDAR sensor model (states sharing for the `obstacles-states-*` scenarios)"
-                   if label == "model" else "Render sensing, the escape direction of (4.1)")
+                   if label == "model" else "Render sensing")
         lines += [
             "",
             f"{sensing}, {len(seeds)} seeds:",
@@ -179,6 +179,15 @@ def headline(out: Path) -> list[str]:
         rows.append(_row("closest approach to the predator, mean of the per-run minima, escape tables",
                          ">= 4 m in every table", f"{closest:.2f} m (Table {worst})", closest >= 4.0,
                          "bench_study"))
+        shipped = [r for r in study.get("obstacles", {}).get("render", []) if r["variant"] == "as shipped"]
+        if shipped:
+            hits = [(r["scenario"], r["runs_with_mav_mav_contact"] + r["runs_with_mav_predator_contact"]
+                     + r["runs_with_mav_obstacle_contact"]) for r in shipped]
+            total = sum(h for _, h in hits)
+            where = ", ".join(f"{n} in `{s}`" for s, n in hits if n)
+            measured = f"{total} of {sum(r['runs'] for r in shipped)}" + (f" ({where})" if where else "")
+            rows.append(_row("runs with a contact, obstacle worlds as shipped, render sensing", "0", measured,
+                             total == 0, "bench_study"))
     ev = _load(out, "bench_evasion")
     if ev:
         rows += _evasion_headline(ev["rows"])
@@ -464,6 +473,9 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "'runs' counts the seeds where the time is defined. Script: `bench_study.py`.",
             "",
         ]
+        if study.get("kept"):
+            lines += [f"Sections kept from an earlier run of the study (`--keep`), not measured by this one: "
+                      f"{', '.join(study['kept'])}.", ""]
         lines += _chapter5_table(study["chapter5"])
         if study.get("chapter5_render"):
             lines += [
