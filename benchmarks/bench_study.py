@@ -35,6 +35,7 @@ result lists the sections kept, and the report says so.)
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -334,8 +335,6 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--keep: no section {', '.join(unknown)} (sections: {', '.join(SECTIONS)})")
     old: dict = {}
     if keep:
-        import json
-
         if not args.out.is_file():
             ap.error(f"--keep and --no-render keep sections of --out, and there is no {args.out}")
         old = json.loads(args.out.read_text())

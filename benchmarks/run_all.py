@@ -186,8 +186,9 @@ def headline(out: Path) -> list[str]:
             total = sum(h for _, h in hits)
             where = ", ".join(f"{n} in `{s}`" for s, n in hits if n)
             measured = f"{total} of {sum(r['runs'] for r in shipped)}" + (f" ({where})" if where else "")
-            rows.append(_row("runs with a contact, obstacle worlds as shipped, render sensing", "0", measured,
-                             total == 0, "bench_study"))
+            # Each kind of contact counts its runs: a run with two kinds counts twice.
+            rows.append(_row("contacts (runs, each kind), obstacle worlds as shipped, render sensing", "0",
+                             measured, total == 0, "bench_study"))
     ev = _load(out, "bench_evasion")
     if ev:
         rows += _evasion_headline(ev["rows"])
