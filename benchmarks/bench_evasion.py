@@ -10,11 +10,13 @@ and where the scenario ships the guard (``EscapeParams.guard``, with ``min_gain`
 escape with the thesis' trigger (4.4.1) and gain (4.2) as well;
 where it ships the fountain (``controller.params.FountainParams``), the rows (4.1) and lateral
 without it, and the fountain as shipped against the thesis' escape ((4.1), (4.4.1), (4.2), no
-fountain); everything else as shipped. Per row: the closest approach to the predator (the minimum over
-the runs and the mean of the per-run minima), t_r, MAV-MAV and MAV-predator contacts, and
-group splits (runs whose swarm fell into more than one group of r_B-connected MAVs;
-``sim.metrics``). Seeds from 300 on: none of them is the study's (0-19), bench_escape's (200
-on) or the scenarios' default.
+fountain); where an obstacle world ships the braking term with the obstacle force yielding to it
+(``controller.params.BrakingParams.obstacle_yield``), the shipped escape with the braking term alone
+(``braking: {obstacle_yield: false}``) as well; everything else as shipped. Per row: the closest
+approach to the predator (the minimum over the runs and the mean of the per-run minima), t_r,
+MAV-MAV and MAV-predator contacts, and group splits (runs whose swarm fell into more than one
+group of r_B-connected MAVs; ``sim.metrics``). Seeds from 300 on: none of them is the study's
+(0-19), bench_escape's (200 on) or the scenarios' default.
 
 Run: ``python benchmarks/bench_evasion.py [--quick] [--seeds 20] [--render [--render-seeds N]] [--out FILE]``
 (``--no-render`` keeps the render rows of an existing ``--out``: the runs that take most of its time;
@@ -60,15 +62,24 @@ FOUNTAIN = {"fountain": {},
             "(4.1), (4.4.1)": {"lateral": None, "fountain": None, "guard": None, "min_gain": None}}
 
 
+# Where an obstacle world ships the braking term with the obstacle force yielding to it
+# (BrakingParams.obstacle_yield), the shipped escape with the braking term alone too.
+UNYIELDING = "lateral, braking alone"
+
+
 def variants(scenario: str) -> dict[str, dict]:
-    """The rows' escape settings for ``scenario``; its lateral rows fly the lateral escape as
-    the scenario ships it (``LateralParams()`` where it ships none)."""
-    esc = load_sim_scenario(scenario).params.escape
+    """The rows' settings over ``scenario``'s ``params_override`` (by section); its lateral rows
+    fly the lateral escape as the scenario ships it (``LateralParams()`` where it ships none)."""
+    spec = load_sim_scenario(scenario)
+    params, esc = spec.params, spec.params.escape
     shipped = {} if esc.lateral is None else dataclasses.asdict(esc.lateral)
     if esc.fountain is not None:
-        return {**VARIANTS, **FOUNTAIN}
+        return {k: {"escape": v} for k, v in {**VARIANTS, **FOUNTAIN}.items()}
     rows = {**VARIANTS, **(GUARDLESS if esc.guard is not None else {})}
-    return {k: {**v, "lateral": shipped} if v.get("lateral") == {} else v for k, v in rows.items()}
+    out = {k: {"escape": {**v, "lateral": shipped} if v.get("lateral") == {} else v} for k, v in rows.items()}
+    if spec.spec.world.type != "none" and params.braking is not None and params.braking.obstacle_yield:
+        out[UNYIELDING] = {"escape": out["lateral"]["escape"], "braking": {"obstacle_yield": False}}
+    return out
 
 
 def _model(scenario: str) -> str | None:
@@ -77,10 +88,11 @@ def _model(scenario: str) -> str | None:
 
 
 def one_run(job: tuple) -> dict:
-    scenario, escape, sensing, speed, seed = job
+    scenario, settings, sensing, speed, seed = job
     data = yaml.safe_load((BUILTIN_DIR / f"{scenario}.yaml").read_text())
     over = data.setdefault("params_override", {})
-    over["escape"] = {**(over.get("escape") or {}), **escape}
+    for section, values in settings.items():
+        over[section] = {**(over.get(section) or {}), **values}
     if sensing is not None:
         data["sensing"] = sensing
     if speed is not None:
@@ -157,11 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(args.workers) as pool:
         for label, scenario, sensing, speed in cases(args.render):
             n = args.render_seeds if sensing == "render" and args.render_seeds else args.seeds
-            for variant, escape in variants(scenario).items():
+            for variant, settings in variants(scenario).items():
                 if (label, variant) in kept:
                     rows.append(kept[(label, variant)])
                     continue
-                jobs = [(scenario, escape, sensing, speed, s) for s in range(SEEDS_FROM, SEEDS_FROM + n)]
+                jobs = [(scenario, settings, sensing, speed, s) for s in range(SEEDS_FROM, SEEDS_FROM + n)]
                 runs = list(pool.map(one_run, jobs))
                 row = {"case": label, "scenario": scenario, "sensing": sensing or "states",
                        "predator_speed": speed, "variant": variant, **summarise(runs)}

@@ -14,8 +14,10 @@ so the runs land in ``--work`` and an interrupted study resumes.
   these scenarios add beyond the thesis).
 - Section 5.5 over ``--obstacle-seeds`` seeds (default 50) with the sensor model and 10 with
   render sensing (``obstacles``): the house and the forest, the UVDAR scenarios as shipped, with
-  the thesis' orthogonal obstacle force and with the thesis' controller and rig; the
-  states-sharing ones (the thesis' controller) with and without the escape slide.
+  the thesis' orthogonal obstacle force, with the braking term alone (the obstacle force not
+  yielding to it) and with the thesis' controller and rig; the states-sharing ones as shipped
+  (the thesis' controller with the lateral escape and the braking term), with the braking term
+  alone, with the thesis' controller and with the escape slide.
 - The thesis' comparisons: escape against Boids alone, with against without
   communication, states sharing against UVDAR, all see against one sees; each a
   two-sided Mann-Whitney U test over the seeds.
@@ -28,8 +30,9 @@ so the runs land in ``--work`` and an interrupted study resumes.
 
 Run: ``python benchmarks/bench_study.py [--quick] [--out FILE] [--work DIR] [--no-render] [--keep A,B]``
 (``--no-render`` keeps the render-sensing sections of an existing ``--out``: the runs that
-take most of the study's time; ``--keep`` keeps the sections it names, of ``SECTIONS``. The
-result lists the sections kept, and the report says so.)
+take most of the study's time; ``--keep`` keeps the sections it names, of ``SECTIONS``, e.g.
+all but the obstacle worlds after a change to obstacle avoidance. The result lists the
+sections kept, and the report says so.)
 """
 
 from __future__ import annotations
@@ -80,8 +83,11 @@ COMPARISONS = {  # question -> (metric, [(A, B), ...]) compared as tables
 }
 RENDER_TABLES = ("5.5", "5.6", "5.7", "5.8", "A.1", "A.2")  # run again with render sensing
 RENDER_GRIDS = ("sensing_model_vs_render", "render_memory", "render_photometry", "predator_cnn_vs_uvdar")
-# The render-sensing sections that --keep can take from an existing --out instead of running them.
-SECTIONS = ("chapter5_render", "chapter5_render_thesis", "obstacles_render") + RENDER_GRIDS
+# The render-sensing sections, which --no-render takes from an existing --out instead of running them.
+RENDER_SECTIONS = ("chapter5_render", "chapter5_render_thesis", "obstacles_render") + RENDER_GRIDS
+# The sections that --keep can take so: chapter 5 with the sensor model (and the comparisons),
+# the model grids and the render-sensing sections.
+SECTIONS = ("chapter5", "comm_loss", "predator_speed", "swarm_size") + RENDER_SECTIONS
 THESIS_NAMES = ("t_s", "t_d", "t_e", "t_r")
 
 
@@ -190,17 +196,21 @@ THESIS_CONTROLLER = THESIS_FORCES_AND_RIG + (("tracking", "none"),)
 # scenarios add the 4-MAV scenarios' braking, filtered velocities and back camera, and let an
 # Active MAV within r_O of an obstacle slide along it with its escape
 # (controller.params.ObstacleParams.slide_escape); the variants take these away. The
-# states-sharing ones fly the thesis' controller but for the lateral escape.
+# states-sharing ones fly the thesis' controller but for the lateral escape and the braking term.
 THESIS_SLIDE = (("params_override.obstacle.slide_escape", 0.0),)
+# The braking term without the obstacle force yielding to it (BrakingParams.obstacle_yield).
+BRAKING_ALONE = (("params_override.braking.obstacle_yield", False),)
 OBSTACLE_VARIANTS = {
-    "obstacles-uvdar-house": {"as shipped": (), "thesis' slide": THESIS_SLIDE,
+    "obstacles-uvdar-house": {"as shipped": (), "thesis' slide": THESIS_SLIDE, "braking alone": BRAKING_ALONE,
                               "thesis' controller and rig": THESIS_CONTROLLER + THESIS_SLIDE},
-    "obstacles-states-house": {"as shipped": (), "thesis' controller": THESIS_DIRECTION,
+    "obstacles-states-house": {"as shipped": (), "braking alone": BRAKING_ALONE,
+                               "thesis' controller": THESIS_DIRECTION + (("params_override.braking", None),),
                                "slide with the escape": (("params_override.obstacle.slide_escape", 0.5),)},
 }
 OBSTACLE_VARIANTS["obstacles-uvdar-forest"] = OBSTACLE_VARIANTS["obstacles-uvdar-house"]
 OBSTACLE_VARIANTS["obstacles-states-forest"] = OBSTACLE_VARIANTS["obstacles-states-house"]
-OBSTACLE_RENDER = ("as shipped", "thesis' controller and rig")  # also run with render sensing
+# also run with render sensing
+OBSTACLE_RENDER = ("as shipped", "braking alone", "thesis' controller and rig")
 
 
 def obstacle_summary(results: pd.DataFrame, variant: dict[str, str]) -> list[dict]:
@@ -330,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated sections of an existing --out kept, not run: "
                          + ", ".join(SECTIONS))
     args = ap.parse_args(argv)
-    keep = set(SECTIONS) if args.no_render else set(filter(None, args.keep.split(",")))
+    keep = set(filter(None, args.keep.split(","))) | (set(RENDER_SECTIONS) if args.no_render else set())
     if unknown := sorted(keep - set(SECTIONS)):
         ap.error(f"--keep: no section {', '.join(unknown)} (sections: {', '.join(SECTIONS)})")
     old: dict = {}
@@ -341,9 +351,12 @@ def main(argv: list[str] | None = None) -> int:
     n = 5 if args.quick else args.seeds
     seeds = list(range(n))
     start = time.perf_counter()
-    ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
-    res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
-    study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
+    if "chapter5" in keep:
+        study = {k: old[k] for k in ("seeds", "chapter5", "comparisons")}
+    else:
+        ch5 = [t for sc in TABLES.values() for t in tasks(sc, seeds)]
+        res = run_sweep(ch5, args.work / "chapter5", workers=args.workers)
+        study = {"seeds": seeds, "chapter5": side_by_side(res), "comparisons": comparisons(res)}
     render_seeds = seeds[:1] if args.quick else seeds
     ch5r = [t for table in RENDER_TABLES for t in tasks(TABLES[table], render_seeds, render=True)]
     if "chapter5_render" in keep:

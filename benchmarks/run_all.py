@@ -108,8 +108,12 @@ def _obstacle_tables(obst: dict) -> list[str]:
         "as shipped add, beyond the thesis, the braking term, Kalman-filtered velocities, the "
         "back camera and `obstacle.slide_escape: 0.5` (an Active MAV within r_O of an obstacle "
         "slides along `v + 0.5 s F_E`, off the predator's path); \"thesis' slide\" takes the "
-        "last away. Every scenario as shipped flies the lateral escape (`escape.lateral`, beyond the "
-        "thesis; \"thesis' controller\" is (4.1)), under render sensing too. Contact: closer "
+        "last away. The braking term comes with the obstacle force yielding to it (a MAV moving "
+        "away from an obstacle loses the part of its obstacle force towards a neighbour it closes "
+        "on too fast); \"braking alone\" takes that away (`braking: {obstacle_yield: false}`). "
+        "Every scenario as shipped flies the lateral escape (`escape.lateral`, beyond the thesis), "
+        "under render sensing too, and the states-sharing ones add the braking term; their "
+        "\"thesis' controller\" is (4.1) without it. Contact: closer "
         "than the two radii (0.35 + 0.5 m to the predator, 0.7 m between MAVs, 0.35 m to an "
         "obstacle).",
     ]

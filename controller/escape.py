@@ -395,6 +395,9 @@ def total_force(mode: EscapeMode, obs: Observation, predators_world: Vec,
         f_e = fountain[1]
     f_o = (forces.obstacle(points, obs.own.velocity, params.obstacle, f_e)
            if params.obstacle is not None else zero)
+    if params.braking is not None and params.braking.obstacle_yield and np.any(f_o):
+        f_o = forces.yield_obstacle(f_o, obs.own.velocity, nb.rel_pos, nb.velocity - obs.own.velocity,
+                                    params.braking)
     f_f = zero
     if mode is EscapeMode.PASSIVE:
         assert params.following is not None

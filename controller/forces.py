@@ -263,12 +263,35 @@ def boids_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], nbr_vel: Vec, coh
     return f_c, f_s, f_a
 
 
+def excess_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], rel_vel: Vec, p: BrakingParams) -> Vec:
+    """``braking_excess`` ``(B,K)`` (m/s) of a batch of agents' neighbours (as in ``boids_batch``)
+    moving at ``rel_vel`` ``(B,K,3)`` relative to them; 0 for those not ``near``."""
+    closing = -np.einsum("nki,nki->nk", rel_vel, unit)
+    return np.where(near, braking_excess(dist, closing, p), 0.0)
+
+
 def braking_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], rel_vel: Vec, p: BrakingParams) -> Vec:
     """``braking`` ``(B,3)`` of a batch of agents from their neighbours ``(B,K)`` (as in
     ``boids_batch``) moving at ``rel_vel`` ``(B,K,3)`` relative to them."""
-    closing = -np.einsum("nki,nki->nk", rel_vel, unit)
-    excess = np.where(near, braking_excess(dist, closing, p), 0.0)
-    return -p.gain * weighted_sum(excess, unit)
+    return -p.gain * weighted_sum(excess_batch(dist, unit, near, rel_vel, p), unit)
+
+
+def obstacle_yield(f_o: Vec, velocity: Vec, dist: Vec, unit: Vec, excess: Vec) -> Vec:
+    """``BrakingParams.obstacle_yield``: the obstacle forces ``f_o`` ``(B,3)`` of agents moving
+    at ``velocity`` ``(B,3)`` without their part towards each neighbour ``(B,K)`` (at ``dist``
+    along ``unit``) with a braking ``excess`` > 0, where the agent moves along its F_O already.
+    One neighbour after another, the nearest last, so that F_O has no part towards it at all."""
+    out = np.array(f_o, dtype=np.float64)
+    closing = (excess > 0.0) & (np.einsum("bi,bi->b", velocity, out) > 0.0)[:, None]
+    if not closing.any():
+        return out
+    order = np.argsort(np.where(closing, -dist, -np.inf), axis=1, kind="stable")  # farthest first
+    for k in range(int((~closing).sum(axis=1).min()), order.shape[1]):
+        slot = order[:, k : k + 1]
+        u = np.take_along_axis(unit, slot[..., None], axis=1)[:, 0]
+        towards = np.maximum(np.einsum("bi,bi->b", out, u), 0.0)
+        out -= np.where(np.take_along_axis(closing, slot, axis=1)[:, 0], towards, 0.0)[:, None] * u
+    return out
 
 
 def braking(rel_pos: ArrayLike, rel_vel: ArrayLike, p: BrakingParams) -> Vec:
@@ -282,6 +305,24 @@ def braking(rel_pos: ArrayLike, rel_vel: ArrayLike, p: BrakingParams) -> Vec:
     dist, units = unit_vectors(pts)
     closing = -np.einsum("ki,ki->k", vel, units)
     return -p.gain * (braking_excess(dist, closing, p)[:, None] * units).sum(axis=0)
+
+
+def yield_obstacle(f_o: ArrayLike, velocity: ArrayLike, rel_pos: ArrayLike, rel_vel: ArrayLike,
+                   p: BrakingParams) -> Vec:
+    """``BrakingParams.obstacle_yield`` for one agent moving at ``velocity`` (m/s): its obstacle
+    force ``f_o`` ``(3,)`` without the part towards each of the ``(n,3)`` neighbours at
+    ``rel_pos`` (moving at ``rel_vel`` relative to it) it closes on faster than the braking
+    curve allows, the nearest last; unchanged unless it moves along ``f_o`` already."""
+    f = np.array(f_o, dtype=np.float64).reshape(3)
+    pts = as_points(rel_pos, "rel_pos")
+    vel = as_points(rel_vel, "rel_vel")
+    if len(pts) == 0 or not float(np.dot(np.asarray(velocity, dtype=np.float64).reshape(3), f)) > 0.0:
+        return f
+    dist, units = unit_vectors(pts)
+    excess = braking_excess(dist, -np.einsum("ki,ki->k", vel, units), p)
+    for k in sorted(np.flatnonzero(excess > 0.0), key=lambda k: -dist[k]):
+        f = f - max(float(f @ units[k]), 0.0) * units[k]
+    return f
 
 
 def level(total: ArrayLike, obstacle: ArrayLike, z: ArrayLike, z_ref: ArrayLike, v_z: ArrayLike,

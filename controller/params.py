@@ -416,15 +416,27 @@ class BrakingParams:
     approached faster than the braking curve ``D(d - r_0, a, p)`` allows at distance ``d``
     is pushed away along the line of sight by ``gain`` times the excess speed. The thesis'
     Separation (2.10)-(2.13) grows with nearness alone and cannot stop two MAVs closing
-    head-on at top speed; this term does, from where braking at ``a`` must begin."""
+    head-on at top speed; this term does, from where braking at ``a`` must begin.
+
+    With ``obstacle_yield`` the obstacle force (2.25) gives way to such a neighbour: an agent
+    already moving away from the obstacle (its velocity along F_O) loses the part of F_O towards
+    each neighbour it closes on faster than the curve allows. Within r_O (2.19) floors F_O at
+    tens of m/s^2, which saturates the vehicle and drowns the braking term and Separation: in
+    ``obstacles-uvdar-forest`` a tree 1.6 m behind one MAV threw it into another at 2.4 m/s
+    (0.45 m apart). An agent moving towards the obstacle keeps all of F_O (the obstacle's
+    priority); ``obstacle_yield: false`` is the braking term alone."""
 
     r_0: float = 1.0  # m, distance at which no closing speed is allowed
     a: float = 1.0  # m/s^2, deceleration of the braking curve
     p: float = 2.0  # 1/s, gain of the curve's linear part near r_0
     gain: float = 1.0  # 1/s, acceleration per m/s of excess closing speed
+    obstacle_yield: bool = True  # the obstacle force gives way to a neighbour closed on too fast
 
     def __post_init__(self) -> None:
         _check_positive(self, "r_0", "a", "p", "gain")
+        if not isinstance(self.obstacle_yield, bool):
+            raise ValueError(f"BrakingParams.obstacle_yield must be true or false, "
+                             f"got {self.obstacle_yield!r}")
 
 
 @dataclass(frozen=True)

@@ -466,8 +466,10 @@ class SwarmController:
         if obs.migration is not None:
             terms["migration"] = obs.migration
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)
-            terms["braking"] = forces.braking_batch(dist, unit, near, obs.nbr_vel - obs.velocity[:, None, :],
-                                                    p.braking)
+            excess = forces.excess_batch(dist, unit, near, obs.nbr_vel - obs.velocity[:, None, :], p.braking)
+            terms["braking"] = -p.braking.gain * forces.weighted_sum(excess, unit)
+            if p.braking.obstacle_yield and f_o.any():
+                terms["obstacle"] = forces.obstacle_yield(f_o, obs.velocity, dist, unit, excess)
         if fountain is not None:  # FountainParams: on the axes the flight sets, the flight alone
             for name in evasion.FLOCKING_TERMS:
                 if name in terms:

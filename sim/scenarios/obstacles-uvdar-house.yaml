@@ -41,6 +41,10 @@ tracking: kalman
 # Beyond the thesis: the lateral escape (controller.params.LateralParams): an Active MAV leaves
 # the predator's path, at Weihs and Webb's angle ahead of a faster predator, instead of fleeing
 # along it as (4.1) does (benchmarks/bench_evasion.py). `escape: {lateral: null}` is (4.1).
+# The braking term comes with the obstacle force yielding to it (BrakingParams.obstacle_yield):
+# a MAV already moving away from an obstacle loses the part of the obstacle force towards a
+# neighbour it closes on too fast. With `braking: {obstacle_yield: false}` a tree within r_O
+# threw one MAV into another under render sensing in the forest (benchmarks/bench_study.py).
 params_override:
   braking: {}
   escape:

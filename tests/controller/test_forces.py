@@ -286,3 +286,51 @@ def test_the_escape_gain_floor_holds_within_d_e2_only():
     np.testing.assert_array_equal(floored[4:], 0.0)  # p2 >= d_E2: no force, as (4.2)
     with pytest.raises(ValueError, match="min_gain"):
         EscapeForceParams(k_e=7.0, d_e2=15.0, min_gain=0.0)
+
+
+def test_the_obstacle_force_yields_to_a_neighbour_closed_on_too_fast():
+    """BrakingParams.obstacle_yield: a MAV flying away from a tree behind it (velocity along
+    F_O) towards a neighbour 2.2 m ahead that it closes on at 2.7 m/s (the braking curve allows
+    sqrt(2 (2.2 - 1) - 1/4) = 1.47 m/s) loses F_O's part towards that neighbour and keeps the
+    part across; flying towards the tree, or with the neighbour not closed on, it keeps all."""
+    from controller.params import BrakingParams
+
+    p = BrakingParams()
+    f_o = np.array([80.0, 80.0, 0.0])  # the tree pushes to +x+y
+    rel_pos = np.array([[0.0, 2.2, 0.0]])  # the neighbour ahead, +y
+    rel_vel = np.array([[0.0, -2.7, 0.0]])  # closing on it at 2.7 m/s
+    away = np.array([-0.6, 1.85, 0.0])  # v . F_O > 0: moving away from the tree already
+    np.testing.assert_allclose(forces.yield_obstacle(f_o, away, rel_pos, rel_vel, p), [80.0, 0.0, 0.0])
+    towards = np.array([-1.0, -0.5, 0.0])  # v . F_O < 0: the obstacle keeps its priority
+    np.testing.assert_allclose(forces.yield_obstacle(f_o, towards, rel_pos, rel_vel, p), f_o)
+    slow = np.array([[0.0, -1.0, 0.0]])  # 1 m/s: within the curve
+    np.testing.assert_allclose(forces.yield_obstacle(f_o, away, rel_pos, slow, p), f_o)
+    behind = np.array([[0.0, -2.2, 0.0]])  # F_O pushes away from a neighbour: nothing to remove
+    np.testing.assert_allclose(forces.yield_obstacle(f_o, away, behind, -rel_vel, p), f_o)
+    # Two neighbours closed on: no part towards the nearest is left
+    two = forces.yield_obstacle(f_o, away, np.array([[0.0, 2.2, 0.0], [2.0, 2.0, 0.0]]),
+                                np.array([[0.0, -2.7, 0.0], [-2.5, -2.5, 0.0]]), p)
+    assert two @ np.array([1.0, 1.0, 0.0]) / np.sqrt(2) <= 1e-9 and two[1] <= 1e-9
+    with pytest.raises(ValueError, match="obstacle_yield"):
+        BrakingParams(obstacle_yield="yes")
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(arrays(np.float64, (3, 4, 3), elements=st.floats(-4, 4)),
+       arrays(np.float64, (3, 4, 3), elements=st.floats(-3, 3)),
+       arrays(np.float64, (3, 3), elements=st.floats(-60, 60)),
+       arrays(np.float64, (3, 3), elements=st.floats(-2, 2)), st.integers(0, 4))
+def test_the_batched_obstacle_yield_matches_the_per_agent_one(rel, rel_vel, f_o, vel, k):
+    from controller.params import BrakingParams
+
+    p = BrakingParams()
+    rel = rel[:, :k]
+    rel_vel = rel_vel[:, :k]
+    dist = np.linalg.norm(rel, axis=2)
+    keep = dist > 1e-6
+    unit = np.where(keep[..., None], rel / np.where(keep, dist, 1.0)[..., None], 0.0)
+    excess = forces.excess_batch(dist, unit, keep, rel_vel, p)
+    batch = forces.obstacle_yield(f_o, vel, dist, unit, excess)
+    for b in range(3):
+        one = forces.yield_obstacle(f_o[b], vel[b], rel[b][keep[b]], rel_vel[b][keep[b]], p)
+        np.testing.assert_allclose(batch[b], one, atol=1e-9)

@@ -44,7 +44,8 @@ def random_inputs(rng, k, pos, vel):
                                     "gazebo-6-states+alarm", "gazebo-4-uvdar+alarm",
                                     "gazebo-6-states+predict", "swarm-states+predict", "gazebo-4-uvdar+guard",
                                     "gazebo-6-states+guard", "gazebo-4-uvdar+fountain",
-                                    "gazebo-6-states+fountain"])
+                                    "gazebo-6-states+fountain", "obstacles-4-uvdar+yield",
+                                    "obstacles-4-uvdar+brake"])
 @pytest.mark.parametrize("communication", [False, True])
 def test_swarm_controller_equals_per_agent_controllers(preset, communication, seed):
     name, _, slide = preset.partition("+")
@@ -70,6 +71,8 @@ def test_swarm_controller_equals_per_agent_controllers(preset, communication, se
         # the Escape force at least min_gain within d_E2
         guard = {"guard": 8.0, "lateral": {}, "min_gain": 1.0}
         params = SwarmParams.from_dict({"escape": guard}, base=params)
+    if slide in ("yield", "brake"):  # beyond the thesis: braking, the obstacle force yielding or not
+        params = SwarmParams.from_dict({"braking": {"obstacle_yield": slide == "yield"}}, base=params)
     if slide == "fountain":  # beyond the thesis: the group parts round the predator's line
         fountain = {"guard": 8.0, "fountain": {"cue": 0.8, "link": 6.0}}
         params = SwarmParams.from_dict({"escape": fountain}, base=params)
