@@ -374,8 +374,12 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
         count = w.sum(axis=(1, 2))
         now = np.einsum("nkw,nki->ni", w, v.nbr_rel + v.position[:, None, :])
         then = np.einsum("nkw,nwi->ni", w, f.start)
-        moved = (now - then) / np.maximum(count, 1.0)[:, None] - f.ref * (v.t - f.t)[:, None]
-        speed = np.einsum("nkw,nki->ni", w, v.nbr_vel) / np.maximum(count, 1.0)[:, None] - f.ref
+        # Against the agent's own velocity when it read the escape (the flock's), or the ground:
+        # near hover each MAV's velocity is the flock's "breathing", not one velocity that the
+        # MAV which saw the predator holds along its line too (FountainParams.against).
+        ref = f.ref if params.against == "flock" else np.zeros_like(f.ref)
+        moved = (now - then) / np.maximum(count, 1.0)[:, None] - ref * (v.t - f.t)[:, None]
+        speed = np.einsum("nkw,nki->ni", w, v.nbr_vel) / np.maximum(count, 1.0)[:, None] - ref
         fast = forces.norm(speed * _FLAT)
         startle = reading & (count > 0) & (fast > params.cue_speed) & (v.t - f.t <= params.window)
         total = f.startle + np.where(startle[:, None], speed * _FLAT, 0.0)

@@ -343,10 +343,15 @@ class FountainParams:
     rejoin_speed: float = 0.5  # m/s, the velocity target towards the line
     window: float = 3.0  # s, after the escape was shown, how long the startle is read
     hold: float = 1.0  # s, the escape counts as shown for this long after the code was last read
+    # What a Passive agent reads the startle against: "flock", its own velocity when it read the
+    # escape (the flock's, where the flock migrates); "ground", nothing (the neighbours' own move)
+    against: str = "flock"
 
     def __post_init__(self) -> None:
         _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed",
                         "window", "hold")
+        if self.against not in ("flock", "ground"):
+            raise ValueError(f"FountainParams.against must be 'flock' or 'ground', got {self.against!r}")
 
 
 @dataclass(frozen=True)

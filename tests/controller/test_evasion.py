@@ -395,6 +395,27 @@ def test_a_passive_agent_reads_the_line_from_the_startle_of_the_neighbour_that_s
     np.testing.assert_allclose(again.base, g.base)
 
 
+def test_the_startle_is_read_against_the_flock_or_the_ground():
+    """FountainParams.against. Near hover the agent's own velocity when it read the escape is
+    the flock's breathing (0.6 m/s along -x here), which the neighbour that darts across its line
+    (+y at 2 m/s, from standing) does not share: read against the flock its dart is tilted by
+    17 degrees, against the ground it is across the line exactly."""
+    own, nbr = np.array([0.0, -2.0, 5.0]), np.array([(3.0, 4.0, 0.0), (-3.0, 4.0, 0.0)])
+    breathing = np.array([-0.6, 0.0, 0.0])
+    read = evasion.fountain_read(evasion.Fountain.empty(1), np.array([True]), own[None], breathing[None],
+                                 np.array([[7, 8]]), nbr[None], np.array([[True, False]]), 0.0)
+    dart = np.array([0.0, 2.0, 0.0])
+    view = _view(own, nbr + [(0.0, 1.5, 0.0), (0, 0, 0)], t=1.0, velocity=breathing, passive=True, ids=[7, 8],
+                 nbr_vel=[dart, np.zeros(3)])
+    flock = evasion.fountain_update(read, view, replace(F, against="flock"))
+    ground = evasion.fountain_update(read, view, replace(F, against="ground"))
+    np.testing.assert_allclose(ground.side[0], [0.0, -1.0, 0.0])
+    tilt = np.degrees(np.arccos(-flock.side[0, 1]))
+    assert tilt == pytest.approx(np.degrees(np.arctan2(0.6, 2.0)), abs=1e-6)
+    with pytest.raises(ValueError, match="against"):
+        replace(F, against="air")
+
+
 def test_one_tilted_reading_of_the_startle_does_not_put_an_agent_near_the_line_across_it():
     # The agent 3 m ahead of the centroid along the line (x) and 1.5 m off it on -y: a reading of
     # the startle (+y) tilted by more than 27 degrees towards +x would put it on the +y side.
