@@ -70,14 +70,14 @@ UNYIELDING = "lateral, braking alone"
 def variants(scenario: str) -> dict[str, dict]:
     """The rows' settings over ``scenario``'s ``params_override`` (by section); its lateral rows
     fly the lateral escape as the scenario ships it (``LateralParams()`` where it ships none)."""
-    spec = load_sim_scenario(scenario)
-    params, esc = spec.params, spec.params.escape
+    sc = load_sim_scenario(scenario)
+    params, esc = sc.params, sc.params.escape
     shipped = {} if esc.lateral is None else dataclasses.asdict(esc.lateral)
     if esc.fountain is not None:
         return {k: {"escape": v} for k, v in {**VARIANTS, **FOUNTAIN}.items()}
     rows = {**VARIANTS, **(GUARDLESS if esc.guard is not None else {})}
     out = {k: {"escape": {**v, "lateral": shipped} if v.get("lateral") == {} else v} for k, v in rows.items()}
-    if spec.spec.world.type != "none" and params.braking is not None and params.braking.obstacle_yield:
+    if sc.spec.world.type != "none" and params.braking is not None and params.braking.obstacle_yield:
         out[UNYIELDING] = {"escape": out["lateral"]["escape"], "braking": {"obstacle_yield": False}}
     return out
 

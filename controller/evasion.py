@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller import forces
-from controller.params import AlarmParams, EscapeParams, FountainParams, LateralParams
+from controller.params import AlarmParams, EscapeParams, FountainParams, LateralParams, StartleReference
 
 Vec = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -377,7 +377,7 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
         # Against the agent's own velocity when it read the escape (the flock's), or the ground:
         # near hover each MAV's velocity is the flock's "breathing", not one velocity that the
         # MAV which saw the predator holds along its line too (FountainParams.against).
-        ref = f.ref if params.against == "flock" else np.zeros_like(f.ref)
+        ref = f.ref if params.against is StartleReference.FLOCK else np.zeros_like(f.ref)
         moved = (now - then) / np.maximum(count, 1.0)[:, None] - ref * (v.t - f.t)[:, None]
         speed = np.einsum("nkw,nki->ni", w, v.nbr_vel) / np.maximum(count, 1.0)[:, None] - ref
         fast = forces.norm(speed * _FLAT)

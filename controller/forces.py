@@ -270,10 +270,16 @@ def excess_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], rel_vel: Vec, p:
     return np.where(near, braking_excess(dist, closing, p), 0.0)
 
 
+def braking_from_excess(excess: Vec, unit: Vec, p: BrakingParams) -> Vec:
+    """``braking`` ``(B,3)`` of a batch of agents from the ``excess_batch`` ``(B,K)`` of their
+    neighbours along ``unit`` ``(B,K,3)``."""
+    return -p.gain * weighted_sum(excess, unit)
+
+
 def braking_batch(dist: Vec, unit: Vec, near: NDArray[np.bool_], rel_vel: Vec, p: BrakingParams) -> Vec:
     """``braking`` ``(B,3)`` of a batch of agents from their neighbours ``(B,K)`` (as in
     ``boids_batch``) moving at ``rel_vel`` ``(B,K,3)`` relative to them."""
-    return -p.gain * weighted_sum(excess_batch(dist, unit, near, rel_vel, p), unit)
+    return braking_from_excess(excess_batch(dist, unit, near, rel_vel, p), unit, p)
 
 
 def obstacle_yield(f_o: Vec, velocity: Vec, dist: Vec, unit: Vec, excess: Vec) -> Vec:

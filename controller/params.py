@@ -121,6 +121,13 @@ class FollowingParams:
         _check_positive(self, "k_f", "d_f", "k_v")
 
 
+class StartleReference(str, Enum):
+    """What a Passive agent reads its neighbours' startle against (``FountainParams.against``)."""
+
+    FLOCK = "flock"  # its own velocity when it read the escape: the flock's, where the flock migrates
+    GROUND = "ground"  # nothing: the neighbours' own move
+
+
 class PassiveTrigger(str, Enum):
     """What makes an agent without communication switch to Passive mode (section 4.4.2)."""
 
@@ -343,15 +350,17 @@ class FountainParams:
     rejoin_speed: float = 0.5  # m/s, the velocity target towards the line
     window: float = 3.0  # s, after the escape was shown, how long the startle is read
     hold: float = 1.0  # s, the escape counts as shown for this long after the code was last read
-    # What a Passive agent reads the startle against: "flock", its own velocity when it read the
-    # escape (the flock's, where the flock migrates); "ground", nothing (the neighbours' own move)
-    against: str = "flock"
+    against: StartleReference = StartleReference.FLOCK  # what the startle is read against
 
     def __post_init__(self) -> None:
         _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed",
                         "window", "hold")
-        if self.against not in ("flock", "ground"):
-            raise ValueError(f"FountainParams.against must be 'flock' or 'ground', got {self.against!r}")
+        try:
+            object.__setattr__(self, "against", StartleReference(self.against))
+        except ValueError:
+            choices = ", ".join(r.value for r in StartleReference)
+            raise ValueError(f"FountainParams.against must be one of {choices}, got {self.against!r}") \
+                from None
 
 
 @dataclass(frozen=True)

@@ -467,7 +467,7 @@ class SwarmController:
             terms["migration"] = obs.migration
         if p.braking is not None:  # beyond the thesis (params.BrakingParams)
             excess = forces.excess_batch(dist, unit, near, obs.nbr_vel - obs.velocity[:, None, :], p.braking)
-            terms["braking"] = -p.braking.gain * forces.weighted_sum(excess, unit)
+            terms["braking"] = forces.braking_from_excess(excess, unit, p.braking)
             if p.braking.obstacle_yield and f_o.any():
                 terms["obstacle"] = forces.obstacle_yield(f_o, obs.velocity, dist, unit, excess)
         if fountain is not None:  # FountainParams: on the axes the flight sets, the flight alone
