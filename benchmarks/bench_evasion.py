@@ -56,9 +56,10 @@ VARIANTS = {"(4.1)": {"lateral": None, "fountain": None}, "lateral": {"lateral":
 # Where the scenario ships the guard (EscapeParams.guard, with the gain floor min_gain), the lateral
 # escape with the thesis' trigger (4.4.1) and gain (4.2) too.
 GUARDLESS = {"lateral, (4.4.1), (4.2)": {"lateral": {}, "guard": None, "min_gain": None}}
-# Where it ships the fountain (FountainParams, with the guard), the fountain as shipped and the
-# thesis' escape.
-FOUNTAIN = {"fountain": {},
+# Where it ships the fountain (FountainParams, with the guard), the fountain as shipped, with the
+# startle read against the agent's velocity at the read instead of its low-passed one
+# (FountainParams.against), and the thesis' escape.
+FOUNTAIN = {"fountain": {}, "fountain (against the velocity at the read)": {"fountain": {"against": "flock"}},
             "(4.1), (4.4.1)": {"lateral": None, "fountain": None, "guard": None, "min_gain": None}}
 
 

@@ -11,7 +11,10 @@ reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10, 30 and
 the time splits into rendering, decoding and the rest (control, physics), with sparse frames
 (the lit blocks over the analytic background, as the closed loop flies) and with dense ones in
 the same run, beside the naive OpenCV pipeline's frames/s on one rendered frame (the targets
-of render sensing hold where it does 500 frames/s: ``--render-only`` runs just these rows).
+of render sensing hold where it does 500 frames/s: ``--render-only`` runs just these rows),
+and with the CNN finding the predator on rendered RGB frames (one core), each camera keeping
+its scene and rendering the drone's window, against a new scene and the sensor over the whole
+frame in every frame, in the same run.
 
 Against VMAS (Bettini et al. 2022, a vectorised multi-agent simulator in PyTorch, the
 ``bench`` extra): its ``flocking`` scenario with 50 agents, one environment on one thread,
@@ -152,21 +155,37 @@ def render_run(n: int, duration: float, sparse: bool = True) -> dict:
             "finite": bool(np.isfinite(result.log.position).all())}
 
 
-def cnn_run(duration: float = 20.0) -> dict:
+def cnn_run(duration: float = 20.0, windowed: bool = True) -> dict:
     """``four-uvdar-one-nocomm`` with the CNN finding the predator on rendered RGB frames (the
-    neighbours from the UVDAR sensor model, so that the CNN's share shows): real time factor
-    and where the time goes."""
+    neighbours from the UVDAR sensor model, so that the CNN's share shows), on one core: real
+    time factor and where the time goes. ``windowed`` False: a new scene per frame and the
+    sensor over the whole frame (``CnnPredatorSensing.windowed``)."""
+    import cv2
+    import torch
+
     data = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     data.update(sensing="model", duration=duration)
     data["predator"]["sensing"] = "cnn"
-    sim = Simulation(parse(data))
-    start = time.perf_counter()
-    sim.run()
-    wall = time.perf_counter() - start
+    threads = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        start = time.perf_counter()
+        sim = Simulation(parse(data))  # the detector traced for the frame's shape
+        setup = time.perf_counter() - start
+        sim.cnn.windowed = windowed
+        start = time.perf_counter()
+        sim.run()
+        wall = time.perf_counter() - start
+    finally:
+        torch.set_num_threads(threads[0])
+        cv2.setNumThreads(threads[1])
     t = sim.cnn.timing
-    return {"scenario": "four-uvdar-one-nocomm", "simulated_s": duration, "wall_s": wall,
-            "real_time_factor": duration / wall, "frames": t["frames"], "render_s": t["render_s"],
-            "detect_s": t["detect_s"], "rest_s": wall - t["render_s"] - t["detect_s"]}
+    return {"scenario": "four-uvdar-one-nocomm", "windowed": windowed, "simulated_s": duration,
+            "wall_s": wall, "real_time_factor": duration / wall, "frames": t["frames"],
+            "render_s": t["render_s"], "detect_s": t["detect_s"],
+            "rest_s": wall - t["render_s"] - t["detect_s"],
+            "setup_s": setup, "detections": t["detections"]}
 
 
 def render_rows(sizes: list[tuple[int, float]]) -> dict:
@@ -187,7 +206,8 @@ def render_rows(sizes: list[tuple[int, float]]) -> dict:
     render4["sensing"] = "render"
     thesis_rig = dict(render4, uvdar_rig="left-right")  # the thesis' two fisheyes
     four = {"four_uvdar_one_nocomm_render": timed(parse(render4)),
-            "four_uvdar_one_nocomm_render_two_cameras": timed(parse(thesis_rig)), "cnn_predator": cnn_run()}
+            "four_uvdar_one_nocomm_render_two_cameras": timed(parse(thesis_rig)), "cnn_predator": cnn_run(),
+            "cnn_predator_per_frame_scene": cnn_run(windowed=False)}
     after = naive_fps()
     naive = 0.5 * (before + after)
     for s, d in zip(sparse, dense):

@@ -360,7 +360,9 @@ def _evasion_section(ev: dict, plots_prefix: str) -> list[str]:
         "`controller.params.EscapeParams`) the lateral escape with the thesis' trigger (4.4.1) and gain "
         "(4.2) as well (`escape: {guard: null, min_gain: null}`), and where it ships the fountain "
         "(`escape.fountain`, `controller.params.FountainParams`; (4.1) and lateral are then without it) "
-        "the fountain against the thesis' escape ((4.1), (4.4.1), (4.2): "
+        "the fountain with the startle read against the agent's velocity at the read instead of its "
+        "low-passed velocity (`escape.fountain.against: flock`), and against the thesis' escape "
+        "((4.1), (4.4.1), (4.2): "
         "`escape: {lateral: null, fountain: null, guard: null, min_gain: null}`), all else as shipped. "
         "Closest: each run's closest approach of any MAV to the predator, the minimum over the runs and "
         "the mean; contacts and splits count runs (splits: more than one group of r_B-linked MAVs).",
@@ -820,9 +822,20 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         if "cnn_predator" in sm:
             c = sm["cnn_predator"]
             lines += ["", f"CNN predator sensing (`four-uvdar-one-nocomm`, the neighbours from the sensor "
-                          f"model, {c['simulated_s']:g} s): {c['real_time_factor']:.2f}x real time; "
-                          f"{c['frames']} RGB frames rendered in {c['render_s']:.1f} s and detected in "
-                          f"{c['detect_s']:.1f} s, the rest {c['rest_s']:.1f} s."]
+                          f"model, {c['simulated_s']:g} s, one core): {c['real_time_factor']:.2f}x real "
+                          f"time; {c['frames']} RGB frames rendered in {c['render_s']:.1f} s and detected in "
+                          f"{c['detect_s']:.1f} s, the rest {c['rest_s']:.1f} s"
+                          + (f"; set-up (the detector traced) {c['setup_s']:.1f} s" if "setup_s" in c else "")
+                          + "."]
+            if "cnn_predator_per_frame_scene" in sm:
+                o = sm["cnn_predator_per_frame_scene"]
+                lines[-1] += (
+                    " Each camera keeps its background and sensor settings, and a frame renders the drone's "
+                    "window and runs the sensor there (`sim.sensing_cnn.CnnPredatorSensing.windowed`); "
+                    "with a new background and settings and the sensor over the whole frame in every frame, "
+                    f"in the same run: {o['real_time_factor']:.2f}x, rendering {o['render_s']:.1f} s, "
+                    f"detection {o['detect_s']:.1f} s "
+                    f"(kept: {c['real_time_factor'] / o['real_time_factor']:.2f}x faster).")
         lines.append("")
     discussion = HERE / "discussion.md"  # the honest discussion, written against the last full run
     if discussion.is_file():

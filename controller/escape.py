@@ -338,7 +338,7 @@ def next_mode(memory: EscapeMemory, obs: Observation, t: float, params: SwarmPar
         if fountain is not None:  # beyond the thesis (FountainParams): with Tmr
             fountain = evasion.fountain_read(fountain, np.array([True]), own_pos[None],
                                              obs.own.velocity[None], nb.ids[None], nb.rel_pos[None],
-                                             showing[None], t)
+                                             showing[None], t, esc.fountain.against)
         return replace(base, mode=EscapeMode.PASSIVE, t_passive_start=t, alarm=alarm, fountain=fountain), \
             np.zeros((0, 3))
     return replace(base, mode=EscapeMode.NORMAL), np.zeros((0, 3))

@@ -264,7 +264,7 @@ class Fountain:
 
     ids: NDArray[np.int64]  # (N,W) the neighbours that showed the escape (-1: padding)
     start: Vec  # (N,W,3) m, world: where they were when the agent read it
-    ref: Vec  # (N,3) m/s, the agent's own velocity then: the flock's
+    ref: Vec  # (N,3) m/s, the flock's velocity then (FountainParams.against)
     t: Vec  # (N,) s, when
     side: Vec  # (N,3) horizontal unit vector across the line, the agent's side (zero: no line)
     base: Vec  # (N,3) m, world: a point of the line
@@ -273,12 +273,15 @@ class Fountain:
     shown_at: Vec  # (N,) s, when the escape was last shown to it
     over: Mask  # (N,) a Passive agent back with its group after the escape: its Passive mode ends
     returning: Mask  # (N,) an agent whose Active mode ended, flying back to its group off its line
+    drift: Vec  # (N,3) m/s, the agent's own velocity low-passed (FountainParams.drift_tau)
+    drift_t: Vec  # (N,) s, when it was last updated (-inf: never)
 
     @staticmethod
     def empty(n: int) -> Fountain:
         return Fountain(np.full((n, 0), -1, np.int64), np.zeros((n, 0, 3)), np.zeros((n, 3)), np.zeros(n),
                         np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
-                        np.full(n, -np.inf), np.zeros(n, bool), np.zeros(n, bool))
+                        np.full(n, -np.inf), np.zeros(n, bool), np.zeros(n, bool), np.zeros((n, 3)),
+                        np.full(n, -np.inf))
 
     def shown(self, v: FountainView, params: FountainParams) -> Mask:
         """Where the escape counts as shown ``(N,)``: shown now, or within ``params.hold`` s."""
@@ -295,10 +298,15 @@ class Fountain:
 
 
 def fountain_read(f: Fountain, start: Mask, position: Vec, velocity: Vec, nbr_ids: NDArray[np.int64],
-                  nbr_rel: Vec, showing: Mask, t: float) -> Fountain:
+                  nbr_rel: Vec, showing: Mask, t: float,
+                  against: StartleReference = StartleReference.DRIFT) -> Fountain:
     """Start the readings of the agents ``start`` ``(N,)`` that turn Passive at ``t``:
     ``showing`` ``(N,K)`` marks the neighbours (``nbr_ids``, at ``nbr_rel``) that showed the
-    escape; ``position`` and ``velocity`` ``(N,3)`` are the agents' own."""
+    escape; ``position`` and ``velocity`` ``(N,3)`` are the agents' own. The flock's velocity
+    that the agent keeps is its low-passed velocity (``f.drift``; its velocity where none is
+    known yet), or with ``against`` FLOCK or GROUND its velocity now (``FountainParams.against``)."""
+    if against is StartleReference.DRIFT:
+        velocity = np.where(np.isfinite(f.drift_t)[:, None], f.drift, velocity)
     width = max(f.ids.shape[1], nbr_ids.shape[1])
 
     def widen(a: NDArray, fill: float) -> NDArray:
@@ -337,7 +345,7 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
     the neighbours that showed it the escape; one whose Active mode has ended keeps its line
     (``returning``); a Passive or returning one back within ``params.rejoin`` of it after the
     escape, and every other agent, forgets it (the Passive one back: its escape is over)."""
-    f = replace(f, shown_at=np.where(v.shown, v.t, f.shown_at))
+    f = replace(f, shown_at=np.where(v.shown, v.t, f.shown_at), **_drift(f, v, params))
     shown = f.shown(v, params)
     # An agent whose Active mode has ended keeps its line and returns like a Passive one after
     # the escape (its Cohesion would run it into the group from 2 offset off); Active again, it
@@ -374,10 +382,11 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
         count = w.sum(axis=(1, 2))
         now = np.einsum("nkw,nki->ni", w, v.nbr_rel + v.position[:, None, :])
         then = np.einsum("nkw,nwi->ni", w, f.start)
-        # Against the agent's own velocity when it read the escape (the flock's), or the ground:
-        # near hover each MAV's velocity is the flock's "breathing", not one velocity that the
-        # MAV which saw the predator holds along its line too (FountainParams.against).
-        ref = f.ref if params.against is StartleReference.FLOCK else np.zeros_like(f.ref)
+        # Against the flock's velocity when the agent read the escape, its own low-passed (the
+        # drift: near hover each MAV's velocity now is the flock's "breathing", which the MAV that
+        # saw the predator does not share along its line), or its own then, or the ground
+        # (FountainParams.against).
+        ref = np.zeros_like(f.ref) if params.against is StartleReference.GROUND else f.ref
         moved = (now - then) / np.maximum(count, 1.0)[:, None] - ref * (v.t - f.t)[:, None]
         speed = np.einsum("nkw,nki->ni", w, v.nbr_vel) / np.maximum(count, 1.0)[:, None] - ref
         fast = forces.norm(speed * _FLAT)
@@ -391,6 +400,14 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
         f = replace(f, side=np.where(first | again, sign[:, None] * change, f.side), base=base, anchor=anchor,
                     startle=np.where(reading[:, None], total, f.startle))
     return f
+
+
+def _drift(f: Fountain, v: FountainView, params: FountainParams) -> dict[str, Vec]:
+    """``f.drift`` and ``f.drift_t`` after this step: the own velocity through a first-order
+    low-pass of time constant ``params.drift_tau`` (the first step: the velocity itself)."""
+    dt = v.t - f.drift_t
+    keep = np.where(np.isfinite(dt), np.exp(-np.maximum(dt, 0.0) / params.drift_tau), 0.0)[:, None]
+    return {"drift": keep * f.drift + (1.0 - keep) * v.velocity, "drift_t": np.full_like(f.drift_t, v.t)}
 
 
 def fountain_flight(f: Fountain, v: FountainView, params: FountainParams) -> tuple[Mask, Vec, Vec]:

@@ -122,9 +122,11 @@ class FollowingParams:
 
 
 class StartleReference(str, Enum):
-    """What a Passive agent reads its neighbours' startle against (``FountainParams.against``)."""
+    """What a Passive agent reads its neighbours' startle against (``FountainParams.against``):
+    the flock's velocity, as the agent knows it when it reads the escape."""
 
-    FLOCK = "flock"  # its own velocity when it read the escape: the flock's, where the flock migrates
+    DRIFT = "drift"  # its own velocity low-passed over FountainParams.drift_tau: the flock's drift
+    FLOCK = "flock"  # its own velocity at the read: the drift plus the flock's breathing near hover
     GROUND = "ground"  # nothing: the neighbours' own move
 
 
@@ -310,8 +312,10 @@ class FountainParams:
     from the predator to the centroid of the group it sees and flies across it, on its own
     side, to ``offset`` m off it, with a velocity target (``speed``, reached at ``gain``): a
     startle its neighbours see (along the line it holds the velocity it had). A Passive agent
-    remembers where the neighbours that showed it the escape were when it read it, and its own
-    velocity then (the flock's); once they have moved more than ``cue`` m relative to the
+    remembers where the neighbours that showed it the escape were when it read it, and the
+    flock's velocity then (``against``: its own velocity low-passed over ``drift_tau`` s, the
+    drift without the flock's breathing near hover, which the agent that saw the predator does
+    not share); once they have moved more than ``cue`` m relative to the
     flock and move faster than ``cue_speed`` relative to it, their velocity is across the
     line, which passes through the centroid the agent sees then, and the agent flies to
     ``offset`` m off it on its own side (until then it holds the flock's velocity: the
@@ -350,11 +354,12 @@ class FountainParams:
     rejoin_speed: float = 0.5  # m/s, the velocity target towards the line
     window: float = 3.0  # s, after the escape was shown, how long the startle is read
     hold: float = 1.0  # s, the escape counts as shown for this long after the code was last read
-    against: StartleReference = StartleReference.FLOCK  # what the startle is read against
+    against: StartleReference = StartleReference.DRIFT  # what the startle is read against
+    drift_tau: float = 3.0  # s, the low-pass time constant of the own velocity (against="drift")
 
     def __post_init__(self) -> None:
         _check_positive(self, "offset", "speed", "gain", "cue", "cue_speed", "link", "rejoin", "rejoin_speed",
-                        "window", "hold")
+                        "window", "hold", "drift_tau")
         try:
             object.__setattr__(self, "against", StartleReference(self.against))
         except ValueError:

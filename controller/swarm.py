@@ -362,7 +362,7 @@ class SwarmController:
                                             evidence & ~decided, t)
             if fountain is not None:  # beyond the thesis (FountainParams): with Tmr
                 fountain = evasion.fountain_read(fountain, evidence & ~decided, obs.position, obs.velocity,
-                                                 obs.nbr_ids, obs.nbr_rel, pairs, t)
+                                                 obs.nbr_ids, obs.nbr_rel, pairs, t, esc.fountain.against)
             start = np.where(evidence & ~decided, t, start)
             assign(evidence, PASSIVE)
             assign(np.ones(self.n, dtype=bool), NORMAL)

@@ -251,16 +251,42 @@ class PredatorFrameRenderer:
 
     def finish(self, img: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.uint8]:
         """The sensor: optics blur, optional motion blur, exposure, white balance, gamma, noise."""
-        img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.4, 0.9))  # optics
-        if rng.random() < self.options.p_motion_blur:
-            length = int(rng.integers(3, 10))
-            img = motion_blur(img, length, rng.uniform(0, 180))
-        gain = rng.uniform(0.6, 1.3) * rng.uniform(0.9, 1.1, 3)  # exposure, white balance
-        img = cv2.multiply(img, tuple(float(g) for g in gain) + (0.0,))
-        lut = 255.0 * (np.arange(256) / 255.0) ** rng.uniform(0.8, 1.25)  # gamma
-        out = cv2.LUT(np.clip(img + 0.5, 0, 255).astype(np.uint8), lut.round().astype(np.uint8))
+        settings = SensorSettings.draw(rng, self.options.p_motion_blur)
+        out = settings.optics(img)
         noise = rng.standard_normal(out.shape, dtype=np.float32) * rng.uniform(0.5, 6.0)
         return np.clip(out + noise + 0.5, 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """An RGB camera's optics and exposure for a frame (``PredatorFrameRenderer.finish``)."""
+
+    blur: float  # px, sigma of the optics' Gaussian blur
+    motion: tuple[int, float] | None  # motion blur: length (px) and angle (degrees), or none
+    gain: tuple[float, float, float]  # exposure times white balance, per channel
+    gamma: float
+
+    @staticmethod
+    def draw(rng: np.random.Generator, p_motion_blur: float) -> SensorSettings:
+        blur = float(rng.uniform(0.4, 0.9))
+        moving = rng.random() < p_motion_blur
+        motion = (int(rng.integers(3, 10)), float(rng.uniform(0, 180))) if moving else None
+        gain = rng.uniform(0.6, 1.3) * rng.uniform(0.9, 1.1, 3)
+        return SensorSettings(blur, motion, tuple(float(g) for g in gain), float(rng.uniform(0.8, 1.25)))
+
+    @property
+    def reach(self) -> int:
+        """px, how far a pixel's change spreads through ``optics``."""
+        return int(np.ceil(4 * self.blur)) + 1 + (self.motion[0] if self.motion else 0)
+
+    def optics(self, img: NDArray[np.float32]) -> NDArray[np.uint8]:
+        """The float frame ``img`` (0-255, any size) through blur, gain and gamma, before noise."""
+        img = cv2.GaussianBlur(img, (0, 0), self.blur)
+        if self.motion is not None:
+            img = motion_blur(img, *self.motion)
+        img = cv2.multiply(img, self.gain + (0.0,))
+        lut = 255.0 * (np.arange(256) / 255.0) ** self.gamma
+        return cv2.LUT(np.clip(img + 0.5, 0, 255).astype(np.uint8), lut.round().astype(np.uint8))
 
 
 def motion_blur(img: NDArray[np.float32], length: int, angle: float) -> NDArray[np.float32]:

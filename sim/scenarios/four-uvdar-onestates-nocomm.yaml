@@ -42,8 +42,9 @@ tracking: kalman
 # mode they follow it down the predator's path and are run down (closest approach 1.7 m mean in
 # Tables 5.8 and A.2, 0.7 m the closest run). Here the MAV that sees the predator turns Active as soon as the
 # predator is within 10 m of a neighbour (the guard), and flies across the line from the
-# predator to its group; the others read that line from its startle and part round it, 4.8 m
-# off on either side, r_B-linked, until it no longer shows the active-mode code
+# predator to its group; the others read that line from its startle (against their own
+# velocity low-passed over 3 s, the flock's drift: FountainParams.against) and part round it,
+# 4.8 m off on either side, r_B-linked, until it no longer shows the active-mode code
 # (benchmarks/bench_evasion.py). `escape: {fountain: null, guard: null}` is the thesis' escape.
 params_override:
   braking: {}

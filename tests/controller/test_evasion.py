@@ -9,7 +9,7 @@ import pytest
 
 from controller import evasion
 from controller.escape import AgentState, EscapeController, Neighbours
-from controller.params import AlarmParams, LateralParams, SwarmParams
+from controller.params import AlarmParams, LateralParams, StartleReference, SwarmParams
 
 P = LateralParams()
 
@@ -414,6 +414,40 @@ def test_the_startle_is_read_against_the_flock_or_the_ground():
     assert tilt == pytest.approx(np.degrees(np.arctan2(0.6, 2.0)), abs=1e-6)
     with pytest.raises(ValueError, match="against"):
         replace(F, against="air")
+
+
+def test_the_startle_is_read_against_the_low_passed_own_velocity():
+    """FountainParams.against = "drift". The agent flew with the flock at 1 m/s along +x for
+    5 s, then breathed back to 0.4 m/s for the 0.3 s before it read the escape: its drift (a
+    first-order low-pass of its velocity, drift_tau 3 s) is still near the flock's, so the
+    dart of the neighbour that showed it (flock + 2 m/s across) reads within 2 degrees of
+    across the line, where against its velocity at the read it reads 17 degrees off."""
+    drifting = replace(F, against="drift")
+    own, nbr = np.array([0.0, -2.0, 5.0]), np.array([(3.0, 4.0, 0.0), (-3.0, 4.0, 0.0)])
+    flock, breathing = np.array([1.0, 0.0, 0.0]), np.array([0.4, 0.0, 0.0])
+    f, dt = evasion.Fountain.empty(1), 0.1
+    for k in range(54):  # Normal mode: the drift follows the agent's velocity
+        f = evasion.fountain_update(f, _view(own, nbr, t=k * dt, velocity=flock if k < 51 else breathing),
+                                    drifting)
+    kept = np.exp(-dt / drifting.drift_tau)
+    expected = flock + (breathing - flock) * (1.0 - kept ** 3)
+    np.testing.assert_allclose(f.drift[0], expected, atol=1e-4)  # 5 s of flock: its start has decayed
+    t0 = 5.4
+    for against, tol in (("drift", 2.0), ("flock", None)):
+        read = evasion.fountain_read(f, np.array([True]), own[None], breathing[None], np.array([[7, 8]]),
+                                     nbr[None], np.array([[True, False]]), t0, StartleReference(against))
+        np.testing.assert_allclose(read.ref[0], expected if against == "drift" else breathing)
+        moved = nbr + [flock + (0.0, 1.5, 0.0) - breathing, flock - breathing]  # relative to the agent
+        view = _view(own + breathing, moved, t=t0 + 1.0, velocity=breathing, passive=True, ids=[7, 8],
+                     nbr_vel=[flock + (0.0, 2.0, 0.0), flock])
+        side = evasion.fountain_update(read, view, replace(F, against=against)).side[0]
+        tilt = np.degrees(np.arccos(abs(side[1])))
+        if tol is not None:
+            assert tilt < tol
+        else:
+            assert tilt == pytest.approx(np.degrees(np.arctan2(0.6, 2.0)), abs=1e-6)
+    with pytest.raises(ValueError, match="drift_tau"):
+        replace(F, drift_tau=0.0)
 
 
 def test_one_tilted_reading_of_the_startle_does_not_put_an_agent_near_the_line_across_it():

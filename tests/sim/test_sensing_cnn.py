@@ -4,6 +4,7 @@ detector, bounding-sphere localisation, the escape it triggers."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from controller.swarm import ACTIVE
 from sim.engine import Simulation
@@ -54,3 +55,41 @@ def test_closed_loop_escape_triggered_by_the_cnn():
     assert sim.cnn is not None and sim.cnn.timing["detections"] > 0.5 * sim.cnn.timing["frames"]
     assert (result.log.mode[:, 0] == ACTIVE).any()  # the one that sees it escapes
     assert np.isfinite(result.log.position).all()
+
+
+def test_a_cameras_frame_is_the_sensor_over_the_whole_frame_computed_on_the_drones_window():
+    """CameraView: the optics run on the drone's window alone, pasted into the background
+    through the same optics, give the optics over the whole composited frame; in the middle
+    of the frame and cut by its border."""
+    cnn = CnnPredatorSensing(seed=4)
+    view = cnn.view(0, 0)
+    R = np.eye(3)
+    for centre in ([0.3, -0.2, 9.0], [-3.3, 1.0, 6.0], [0.0, 0.0, 2.5]):  # middle, at the left edge, large
+        img = view.raw.copy()
+        label = cnn.renderer.draw_drone(img, cnn.drone, R, np.array(centre), np.random.default_rng(1))
+        assert label is not None
+        whole = view.settings.optics(img)
+        windowed = view.optics_with(img, label.box)
+        np.testing.assert_array_equal(windowed, whole)
+        assert (whole != view.clean).any()  # the drone shows
+    assert label.box[2] - label.box[0] > 100
+    # The noise: the camera's own level, zero mean, a new window in every frame.
+    rng = np.random.default_rng(0)
+    a, b = (view.add_noise(view.clean, rng).astype(float) - view.clean for _ in range(2))
+    inside = (view.clean > 10) & (view.clean < 245)  # away from saturation
+    sigma = np.std(view.noise.astype(float))
+    assert abs(a[inside].mean()) < 0.05 * sigma + 0.05
+    assert np.std(a[inside]) == pytest.approx(sigma, rel=0.1) and not np.array_equal(a, b)
+
+
+def test_each_camera_keeps_its_scene_and_the_per_frame_scene_is_one_setting_away():
+    cnn = CnnPredatorSensing(seed=4)
+    rel, R = np.array([0.5, 0.2, 12.0]), np.eye(3)
+    one, two = cnn._frame(rel, R, 0, 1), cnn._frame(rel, R, 0, 1)
+    diff = np.abs(one.astype(int) - two).mean()
+    assert diff < 8.0  # the same background and drone: only the sensor noise differs
+    other = cnn._frame(rel, R, 1, 1)  # another MAV's camera: another background
+    assert np.abs(one.astype(int) - other).mean() > 2 * diff
+    cnn.windowed = False
+    a, b = cnn._frame(rel, R, 0, 1), cnn._frame(rel, R, 0, 1)
+    assert a.shape == one.shape and np.abs(a.astype(int) - b).mean() > 2 * diff  # a new scene each frame
