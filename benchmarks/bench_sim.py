@@ -30,6 +30,8 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +80,22 @@ def as_a_user_runs_it(name: str) -> dict:
             "real_time_factor": result.log.t[-1] / wall, "mav_mav": m["collisions"]["mav_mav"]}
 
 
+@contextmanager
+def one_core() -> Iterator[None]:
+    """PyTorch and OpenCV on one thread inside the block (the figures are per core)."""
+    import cv2
+    import torch
+
+    threads = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads[0])
+        cv2.setNumThreads(threads[1])
+
+
 def vmas_flocking(agents: int = 50, steps: int = 50) -> dict | None:
     """VMAS's flocking scenario: real time factor of one environment on one thread (its world
     steps 0.1 s), or None where VMAS is not installed."""
@@ -86,9 +104,7 @@ def vmas_flocking(agents: int = 50, steps: int = 50) -> dict | None:
         import vmas
     except ImportError:
         return None
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with one_core():
         env = vmas.make_env(scenario="flocking", num_envs=1, device="cpu", continuous_actions=True,
                             n_agents=agents, seed=0)
         env.reset()
@@ -99,8 +115,6 @@ def vmas_flocking(agents: int = 50, steps: int = 50) -> dict | None:
             env.step(actions)
         wall = time.perf_counter() - start
         dt = float(env.scenario.world.dt)
-    finally:
-        torch.set_num_threads(threads)
     return {"agents": agents, "steps": steps, "world_dt_s": dt, "wall_s": wall,
             "real_time_factor": steps * dt / wall, "version": vmas.__version__}
 
@@ -109,24 +123,18 @@ def naive_fps(frames: int = 400) -> float:
     """Frames/s of the naive OpenCV pipeline (threshold + connected components, one core) on a
     rendered 752x480 UV frame of ``hover-3``: the yardstick the render-sensing targets scale by
     (they hold where it does 500 frames/s)."""
-    import cv2
-
     from synth_data.analytic import AnalyticRenderer
     from synth_data.scenario import load_scenario
 
     scenario = load_scenario("hover-3")
     image = AnalyticRenderer(scenario.scene, scenario.scene.rig.cameras[0], scenario.sensor).render(1.0).image
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
+    with one_core():
         for _ in range(20):
             _naive(image)
         start = time.perf_counter()
         for _ in range(frames):
             _naive(image)
         return frames / (time.perf_counter() - start)
-    finally:
-        cv2.setNumThreads(threads)
 
 
 def render_run(n: int, duration: float, sparse: bool = True) -> dict:
@@ -160,16 +168,10 @@ def cnn_run(duration: float = 20.0, windowed: bool = True) -> dict:
     neighbours from the UVDAR sensor model, so that the CNN's share shows), on one core: real
     time factor and where the time goes. ``windowed`` False: a new scene per frame and the
     sensor over the whole frame (``CnnPredatorSensing.windowed``)."""
-    import cv2
-    import torch
-
     data = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     data.update(sensing="model", duration=duration)
     data["predator"]["sensing"] = "cnn"
-    threads = torch.get_num_threads(), cv2.getNumThreads()
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-    try:
+    with one_core():
         start = time.perf_counter()
         sim = Simulation(parse(data))  # the detector traced for the frame's shape
         setup = time.perf_counter() - start
@@ -177,9 +179,6 @@ def cnn_run(duration: float = 20.0, windowed: bool = True) -> dict:
         start = time.perf_counter()
         sim.run()
         wall = time.perf_counter() - start
-    finally:
-        torch.set_num_threads(threads[0])
-        cv2.setNumThreads(threads[1])
     t = sim.cnn.timing
     return {"scenario": "four-uvdar-one-nocomm", "windowed": windowed, "simulated_s": duration,
             "wall_s": wall, "real_time_factor": duration / wall, "frames": t["frames"],

@@ -345,7 +345,8 @@ def fountain_update(f: Fountain, v: FountainView, params: FountainParams) -> Fou
     the neighbours that showed it the escape; one whose Active mode has ended keeps its line
     (``returning``); a Passive or returning one back within ``params.rejoin`` of it after the
     escape, and every other agent, forgets it (the Passive one back: its escape is over)."""
-    f = replace(f, shown_at=np.where(v.shown, v.t, f.shown_at), **_drift(f, v, params))
+    drift = _drift(f, v, params) if params.against is StartleReference.DRIFT else {}  # read by it alone
+    f = replace(f, shown_at=np.where(v.shown, v.t, f.shown_at), **drift)
     shown = f.shown(v, params)
     # An agent whose Active mode has ended keeps its line and returns like a Passive one after
     # the escape (its Cohesion would run it into the group from 2 offset off); Active again, it

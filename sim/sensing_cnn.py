@@ -134,7 +134,7 @@ class CnnPredatorSensing:
             self.views[key] = CameraView.draw(self.renderer, rng)
         return self.views[key]
 
-    def _frame(self, rel_cam: Vec, R_cam_pred: Vec, mav: int = 0, camera: int = 0) -> NDArray[np.uint8]:
+    def _frame(self, rel_cam: Vec, R_cam_pred: Vec, mav: int, camera: int) -> NDArray[np.uint8]:
         """One frame of camera ``camera`` of MAV ``mav`` with the predator at ``rel_cam``
         (camera frame)."""
         rng = np.random.default_rng([self.seed, 91, self.frame])
