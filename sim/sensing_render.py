@@ -126,14 +126,19 @@ class UvdarRenderSensing(UvdarModelSensing):
         offsets = rng.uniform(0.3, 0.7, n + 1) / FPS
         start = rng.spawn(1)[0].integers(0, max(len(b) for b in codes.bits), n + 1)  # its own stream
         offsets = offsets + start / FPS
+        vehicles = [sc.Target(int(self.identity[j]), Recorded(self.history, j), layout,
+                              clock_offset=offsets[j]) for j in range(n)]
+        vehicles.append(sc.Target(int(self.book.predator_target), Recorded(self.history, n), layout,
+                                  clock_offset=offsets[n]))
+        # Every vehicle's LEDs placed once per batch of frames, for all observers (Scene.within).
+        swarm = sc.Scene(observer=Recorded(self.history, 0), rig=rig, targets=tuple(vehicles),
+                         codebook=self.book, obstacles=obstacles)
         for i in range(n):
             others = [j for j in range(n) if j != i]
-            targets = [sc.Target(int(self.identity[j]), Recorded(self.history, j), layout,
-                                 clock_offset=offsets[j]) for j in others]
-            targets.append(sc.Target(int(self.book.predator_target), Recorded(self.history, n), layout,
-                                     clock_offset=offsets[n]))
-            scene = sc.Scene(observer=Recorded(self.history, i), rig=rig, targets=tuple(targets),
-                             codebook=self.book, obstacles=obstacles)
+            seen = np.array(others + [n], dtype=np.int64)
+            scene = sc.Scene(observer=Recorded(self.history, i), rig=rig,
+                             targets=tuple(vehicles[j] for j in seen.tolist()), codebook=self.book,
+                             obstacles=obstacles, within=(swarm, seen))
             self.scenes.append((scene, others))
             self.renderers.append([AnalyticRenderer(scene, cam, SensorParams(),
                                                     seed=int(rng.integers(1 << 30))) for cam in rig])
@@ -245,7 +250,8 @@ class UvdarRenderSensing(UvdarModelSensing):
             for cam, renderer, decoder in zip(self.rig, self.renderers[i], self.decoders[i]):
                 est = None
                 t0 = time.perf_counter()
-                frames = renderer.render_batch(frame_times, sparse=self.sparse) if len(frame_times) else []
+                frames = (renderer.render_batch(frame_times, sparse=self.sparse, truth=False)
+                          if len(frame_times) else [])
                 t1 = time.perf_counter()
                 for f in frames[:-1]:  # only the last frame's estimates reach the controller
                     decoder.update(f.image, int(round(f.t * FPS)), f.t)

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import erf
+from scipy.special import erf, erfc
 
 from synth_data import occlusion
 from synth_data.core import Frame, LedTruth
@@ -132,6 +132,24 @@ def _noisy_grid(noise: NDArray[np.int16], offset: int, v0: int, u0: int, step: i
             out[i, j] = _noisy_pixel(noise[row + u], sigma4[v, u], bg64[v, u])
 
 
+@njit(cache=True)
+def _noisy_blocks(noise: NDArray[np.int16], offsets: NDArray[np.int64], rows: NDArray[np.int64],
+                  cols: NDArray[np.int64], sigma4: NDArray[np.int16], bg64: NDArray[np.int16],
+                  out: NDArray[np.uint8]) -> None:
+    """``out[k]`` ``(b, b)`` = ``_noisy_background``'s pixels of block ``k`` (block row
+    ``rows[k]``, column ``cols[k]``) of the frame whose noise starts at ``offsets[k]``; a
+    block's part beyond the frame's edge repeats the edge pixel (it is ignored)."""
+    h, w = sigma4.shape
+    b = out.shape[1]
+    for k in range(out.shape[0]):
+        for i in range(b):
+            v = min(rows[k] * b + i, h - 1)
+            row = offsets[k] + v * w
+            for j in range(b):
+                u = min(cols[k] * b + j, w - 1)
+                out[k, i, j] = _noisy_pixel(noise[row + u], sigma4[v, u], bg64[v, u])
+
+
 @dataclass(frozen=True, eq=False)
 class NoisyBase:
     """The analytic background of one frame with its read and shot noise, at any pixels: the
@@ -189,6 +207,28 @@ def _pixel_gaussian(centre: Vec, start: NDArray[np.int64], size: int, sigma: flo
     return 0.5 * (cdf[..., 1:] - cdf[..., :-1])
 
 
+_RADIUS_STEPS = (2, 3, 4, 6, 9)  # px, the windows a source's PSF is drawn in (and the batch's)
+
+
+def _footprint_window(total: Vec, streak: Vec, sigma: float, halo_sigma: float | None, halo_fraction: float,
+                      steps: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Per source ``(k,)`` of ``total`` DN whose sub-sample positions lie within ``streak`` px
+    of its flux-weighted centre: the first of the radii ``steps`` (px, increasing; the last
+    is taken where none holds) such that every pixel more than that many px (in either axis)
+    from the rounded centre receives at most 0.2 DN. There, in that axis, each sub-sample's
+    Gaussian is at least ``r - streak`` px from the pixel's edge: the pixel gets at most its
+    tail beyond that, times the largest share one pixel takes in the other axis
+    (``erf(1 / (2 sqrt 2 sigma))``)."""
+    gap = np.maximum(steps[None, :-1] - streak[:, None], 0.0)  # (k, steps - 1)
+    bound = ((1.0 - halo_fraction) * erf(0.5 / (np.sqrt(2.0) * sigma))
+             * 0.5 * erfc(gap / (np.sqrt(2.0) * sigma)))
+    if halo_sigma is not None:
+        bound = bound + halo_fraction * erf(0.5 / (np.sqrt(2.0) * halo_sigma)) * 0.5 * erfc(
+            gap / (np.sqrt(2.0) * halo_sigma))
+    ok = np.concatenate([total[:, None] * bound <= 0.2, np.ones((len(total), 1), bool)], axis=1)
+    return steps[np.argmax(ok, axis=1)]
+
+
 class AnalyticRenderer:
     """Renders a scene into the frames of one rig camera, fast enough for closed loops."""
 
@@ -221,9 +261,10 @@ class AnalyticRenderer:
 
     # --- background ------------------------------------------------------------------
 
-    def _background(self, up_cam: Vec) -> None:
-        """Cache the background and noise sigma for the world's up direction in the camera."""
-        key = tuple(np.round(up_cam, 3))
+    def _background(self, up_cam: Vec, key: tuple[float, ...] | None = None) -> None:
+        """Cache the background and noise sigma for the world's up direction in the camera
+        (``key``: that direction rounded to 3 decimals, where the caller has it)."""
+        key = tuple(np.round(up_cam, 3).tolist()) if key is None else key
         if key == self._bg_key:
             return
         s = self.sensor
@@ -266,11 +307,13 @@ class AnalyticRenderer:
         offsets = np.concatenate([[0.0], ((np.arange(n_sub) + 0.5) / n_sub - 0.5) * self.sensor.exposure])
         return tt[:, None] + offsets[None, :]
 
-    def led_geometry(self, times: Vec, R_wc: Vec, c_w: Vec) -> LedGeometry:
+    def led_geometry(self, times: Vec, R_wc: Vec, c_w: Vec, lit_only: bool = False) -> LedGeometry:
         """Where the scene's LEDs are and what they would deposit, ignoring occlusion.
 
         ``times`` ``(f, 1+s)`` from ``exposure_times``; ``R_wc`` ``(f, 1+s, 3, 3)`` and ``c_w``
-        ``(f, 1+s, 3)`` the camera poses then.
+        ``(f, 1+s, 3)`` the camera poses then. With ``lit_only``, pixels only at the sub-sample
+        instants of the frames in which an LED shines towards the camera at some instant (NaN
+        elsewhere, and at mid-exposure): all that its light needs, not its truth.
         """
         s = self.sensor
         n_f, n_t = times.shape
@@ -281,10 +324,20 @@ class AnalyticRenderer:
         on = on.reshape(n_f, n_t, n)
         rel = pos - c_w[:, :, None, :]
         xyz = rel @ R_wc  # R_wc^T rel, per LED
-        dist = np.sqrt(np.sum(rel * rel, axis=3))
-        cos_a = -np.sum(axes * rel, axis=3) / np.maximum(dist, 1e-9)
-        uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, n_t, n, 2)
+        # Sums over the 3 components written out: the same additions as np.sum's, in order,
+        # without a reduction over a short axis.
+        sq = rel * rel
+        dist = np.sqrt(sq[..., 0] + sq[..., 1] + sq[..., 2])
+        dot = axes * rel
+        cos_a = -(dot[..., 0] + dot[..., 1] + dot[..., 2]) / np.maximum(dist, 1e-9)
         facing = cos_a > 0
+        if lit_only:
+            f_i, l_i = np.nonzero((on[:, 1:] & facing[:, 1:]).any(axis=1))
+            uv = np.full((n_f, n_t, n, 2), np.nan)
+            uv[f_i, 1:, l_i] = self.camera.model.project(xyz[f_i, 1:, l_i].reshape(-1, 3)).reshape(
+                len(f_i), n_t - 1, 2)
+        else:
+            uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, n_t, n, 2)
         cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
         flux = (s.led_flux * s.exposure_ms / s.subsamples) * cone / np.maximum(dist, 1e-3) ** 2
         flux = np.where(on & facing & np.isfinite(uv[..., 0]), flux, 0.0)
@@ -300,21 +353,25 @@ class AnalyticRenderer:
             for k in range(len(times))
         ]
 
-    def led_sources(self, times: Vec, R_wc: Vec, c_w: Vec) -> tuple[Sources, list[LedTruth]]:
-        """The scene's LEDs as light sources in ``f`` frames, and each frame's truth."""
-        geo = self.led_geometry(times, R_wc, c_w)
+    def led_sources(self, times: Vec, R_wc: Vec, c_w: Vec, truth: bool = True
+                    ) -> tuple[Sources, list[LedTruth] | list[None]]:
+        """The scene's LEDs as light sources in ``f`` frames, and each frame's truth (None
+        without ``truth``)."""
+        geo = self.led_geometry(times, R_wc, c_w, lit_only=not truth)
         n_f, _, n = geo.flux.shape
         # Occluders do not move noticeably within one exposure: test at mid-exposure only.
         origins = np.repeat(c_w[:, 0], n, axis=0)
         ends = geo.pos[:, 0].reshape(-1, 3)
-        hubs = np.repeat(geo.centres[:, 0], n, axis=0)
         clear = line_of_sight(self.scene, origins, ends)
-        clear &= ~occlusion.blocked_by_spheres(origins, ends, hubs, self.scene.hub_radius)
+        owner = self.scene.led_table()[0]
+        need = None if truth else (geo.flux[:, 1:] > 0).any(axis=1)  # no truth: only the lit LEDs'
+        clear &= ~occlusion.blocked_by_hubs(c_w[:, 0], geo.pos[:, 0], geo.centres[:, 0], owner,
+                                            self.scene.hub_radius, need).reshape(-1)
         clear = clear.reshape(n_f, n)
         visible = clear & geo.facing[:, 0] & np.isfinite(geo.uv[:, 0, :, 0])
         flux = geo.flux * clear[:, None, :]
         sources = Sources(uv=np.swapaxes(geo.uv[:, 1:], 1, 2), flux=np.swapaxes(flux[:, 1:], 1, 2))
-        return sources, self.led_truths(times, geo, visible)
+        return sources, self.led_truths(times, geo, visible) if truth else [None] * n_f
 
     def glint_sources(self, R_wc: Vec, c_w: Vec) -> Sources:
         """Static glints (reflections) as sources ``(f,k,1)`` for camera poses ``(f,3,3)``, ``(f,3)``."""
@@ -381,6 +438,36 @@ class AnalyticRenderer:
         streak = np.abs(uv - centre[:, None, :]).max()  # motion within the exposure, px
         radius = int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
                          np.ceil(4 * reach_sigma) + 2) + np.ceil(min(streak, 64.0)))
+        # Each source's own window: the smallest radius (from a few steps, at most the batch's)
+        # beyond which its PSF provably adds at most a fifth of a DN. A pixel outside it gets
+        # no more than the pixels the batch's window would have drawn there (below 0.25 DN:
+        # none), so the drawn pixels and their values are the same, at the cost of each
+        # source's own footprint rather than the brightest one's.
+        steps = np.array([r for r in _RADIUS_STEPS if r < radius] + [radius])
+        window = _footprint_window(flux.sum(axis=1), np.abs(uv - centre[:, None, :]).max(axis=(1, 2)), sigma,
+                                   s.halo_sigma if use_halo else None, s.halo_fraction if use_halo else 0.0,
+                                   steps)
+        parts = []
+        for r in np.unique(window).tolist():
+            sel = np.nonzero(window == r)[0]
+            parts.append(self._patch_pixels(sel, uv[sel], flux[sel], centre[sel], r, sigma, use_halo))
+        kk = np.concatenate([q[0] for q in parts])
+        order = np.argsort(kk, kind="stable")  # source by source, each in raster order: as one batch
+        kk, rows, cols, signal = (np.concatenate([q[i] for q in parts])[order] for i in range(4))
+        inside = (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
+        signal = signal[inside]
+        signal = signal + np.sqrt(s.gain * signal) * self.rng.standard_normal(signal.shape)
+        idx = (frame_of[kk[inside]] * self.height + rows[inside]) * self.width + cols[inside]
+        uniq, inv = np.unique(idx, return_inverse=True)
+        return uniq, np.bincount(inv, weights=signal)
+
+    def _patch_pixels(self, sel: NDArray[np.int64], uv: Vec, flux: Vec, centre: Vec, radius: int,
+                      sigma: float, halo: bool
+                      ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], Vec]:
+        """The pixels above 0.25 DN of the PSFs of sources ``sel`` (``uv`` ``(k,s,2)``, ``flux``
+        ``(k,s)``, flux-weighted ``centre`` ``(k,2)``) in windows of ``radius`` px about their
+        centres: source (from ``sel``), row, column and DN, source by source in raster order."""
+        s = self.sensor
         size = 2 * radius + 1
         origin = np.round(centre).astype(np.int64) - radius  # (k,2): column, row
         o_s = np.broadcast_to(origin[:, None, :], uv.shape)
@@ -388,8 +475,8 @@ class AnalyticRenderer:
         # stacked along s so that one batched matrix product does it.
         gx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, sigma)  # (k,s,size)
         gy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, sigma)
-        wy = gy * (flux * (1.0 - s.halo_fraction) if use_halo else flux)[..., None]
-        if use_halo:
+        wy = gy * (flux * (1.0 - s.halo_fraction) if halo else flux)[..., None]
+        if halo:
             hx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, s.halo_sigma)
             hy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, s.halo_sigma)
             wy = np.concatenate([wy, hy * (flux * s.halo_fraction)[..., None]], axis=1)
@@ -397,14 +484,7 @@ class AnalyticRenderer:
         patch = np.matmul(np.swapaxes(wy, 1, 2), gx)  # (k,size,size): rows, columns
         # Only pixels that receive at least a quarter DN are worth drawing.
         kk, rr, cc = np.nonzero(patch > 0.25)
-        rows = origin[kk, 1] + rr
-        cols = origin[kk, 0] + cc
-        inside = (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
-        signal = patch[kk[inside], rr[inside], cc[inside]]
-        signal = signal + np.sqrt(s.gain * signal) * self.rng.standard_normal(signal.shape)
-        idx = (frame_of[kk[inside]] * self.height + rows[inside]) * self.width + cols[inside]
-        uniq, inv = np.unique(idx, return_inverse=True)
-        return uniq, np.bincount(inv, weights=signal)
+        return sel[kk], origin[kk, 1] + rr, origin[kk, 0] + cc, patch[kk, rr, cc]
 
     def _splat(self, images: NDArray[np.uint8], src: Sources, sigma: float, halo: bool) -> None:
         """Add the sources' PSFs (and shot noise) into the ``(f,h,w)`` images in place."""
@@ -413,13 +493,14 @@ class AnalyticRenderer:
             flat = images.reshape(-1)
             flat[drawn[0]] = np.clip(flat[drawn[0]] + np.round(drawn[1]), 0, 255).astype(np.uint8)
 
-    def render_batch(self, t: ArrayLike, sparse: bool = False) -> list[Frame]:
+    def render_batch(self, t: ArrayLike, sparse: bool = False, truth: bool = True) -> list[Frame]:
         """Frames whose exposures are centred at the times ``t`` ``(f,)`` (s). With ``sparse``,
         each image is a ``SparseFrame``: only the blocks light was drawn into, over the noisy
         background that fills the rest of the dense frame; its pixels are those of the dense
-        render (same seed), and no full-frame pass is made (a scene with the sun is drawn dense)."""
+        render (same seed), and no full-frame pass is made (a scene with the sun is drawn dense).
+        Without ``truth`` the frames carry none (a closed loop reads only the pixels)."""
         if sparse and self.scene.distractors.sun_direction is not None:
-            return [replace(f, image=SparseFrame.whole(f.image)) for f in self.render_batch(t)]
+            return [replace(f, image=SparseFrame.whole(f.image)) for f in self.render_batch(t, truth=truth)]
         times = self.exposure_times(t)
         n_f, n_t = times.shape
         R_wc, c_w = camera_pose(self.scene, self.camera, times.ravel())
@@ -428,14 +509,16 @@ class AnalyticRenderer:
             images = np.empty((n_f, self.height, self.width), np.uint8)
             work = np.empty((self.height, self.width), np.int16)
         bases = []
-        for k in range(n_f):
-            self._background(R_wc[k, 0].T @ np.array([0.0, 0.0, 1.0]))
+        ups = R_wc[:, 0, 2, :]  # the world's up in the camera frame at mid-exposure: R_wc^T e_z
+        for k, key in enumerate(map(tuple, np.round(ups, 3).tolist())):
+            if key != self._bg_key:
+                self._background(ups[k], key)
             if sparse:  # the same draw as _noisy_background's
                 bases.append(NoisyBase(self._noise, int(self.rng.integers(0, self.height * self.width)),
                                        self._bg64, self._sigma4, self._bg_peak))
             else:
                 self._noisy_background(images[k], work)
-        sources, truths = self.led_sources(times, R_wc, c_w)
+        sources, truths = self.led_sources(times, R_wc, c_w, truth)
         glints = self.glint_sources(R_wc[:, 0], c_w[:, 0]) if len(self.scene.distractors.glints) else None
         if sparse:
             drawn = [self._deposits(sources, self.sensor.psf_sigma, halo=True)]
@@ -466,16 +549,16 @@ class AnalyticRenderer:
         keys = np.unique(f * per_frame + (r // b) * gc + c // b)  # sorted: by frame, raster order
         bf, rest = np.divmod(keys, per_frame)
         br, bc = np.divmod(rest, gc)
-        ar = np.arange(b)
-        vs = np.minimum(br[:, None, None] * b + ar[None, :, None], h - 1)  # beyond the edge: ignored
-        us = np.minimum(bc[:, None, None] * b + ar[None, None, :], w - 1)
-        vs, us = np.broadcast_arrays(vs, us)
         pixels = np.empty((len(keys), b, b), np.uint8)
         bounds = np.searchsorted(bf, np.arange(len(bases) + 1))
-        for k, base in enumerate(bases):
-            lo, hi = bounds[k], bounds[k + 1]
-            if hi > lo:
-                pixels[lo:hi] = base(vs[lo:hi], us[lo:hi])
+        offsets = np.array([base.offset for base in bases], np.int64)
+        if all(base.bg64 is bases[0].bg64 and base.sigma4 is bases[0].sigma4 for base in bases):
+            _noisy_blocks(self._noise, offsets[bf], br, bc, bases[0].sigma4, bases[0].bg64, pixels)
+        else:  # the background changed within the batch
+            for k, base in enumerate(bases):
+                lo, hi = bounds[k], bounds[k + 1]
+                _noisy_blocks(self._noise, offsets[bf[lo:hi]], br[lo:hi], bc[lo:hi], base.sigma4, base.bg64,
+                              pixels[lo:hi])
         flat = pixels.reshape(-1)
         for uniq, add in drawn:
             f, pix = np.divmod(uniq, h * w)

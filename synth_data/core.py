@@ -48,7 +48,7 @@ class Frame:
     """One rendered camera frame and its truth."""
 
     image: NDArray[np.uint8] | SparseFrame  # (height, width); a SparseFrame from render_batch(sparse=True)
-    truth: LedTruth
+    truth: LedTruth | None  # None where the renderer was asked for none
     t: float  # s, mid-exposure
     camera: str
 

@@ -29,32 +29,109 @@ def blocked_by_spheres(origins: Vec, ends: Vec, centres: Vec, radius: float) -> 
 
 
 @njit(cache=True)
+def _hits_sphere(ox: float, oy: float, oz: float, dx: float, dy: float, dz: float, a: float,
+                 cx: float, cy: float, cz: float, r2: float) -> bool:
+    """Does the segment from ``o`` along ``d`` (``a`` = |d|^2) cross the sphere of centre ``c``
+    and squared radius ``r2``: a root of |o + s d - c|^2 = r^2 in the open segment? A sphere
+    holding the origin does not."""
+    fx, fy, fz = ox - cx, oy - cy, oz - cz
+    c = fx * fx + fy * fy + fz * fz - r2
+    if c < 0:  # the origin inside: ignored
+        return False
+    b = 2.0 * (dx * fx + dy * fy + dz * fz)
+    disc = b * b - 4 * a * c
+    if disc < 0:
+        return False
+    root = np.sqrt(disc)
+    a_safe = max(a, _EPS)
+    s0, s1 = (-b - root) / (2 * a_safe), (-b + root) / (2 * a_safe)
+    return (_EPS < s0 < _END) or (_EPS < s1 < _END)
+
+
+@njit(cache=True)
 def _spheres(origins: Vec, ends: Vec, centres: Vec, radius: float) -> NDArray[np.bool_]:
-    """``blocked_by_spheres``: per segment and sphere, the roots of |o + s d - c|^2 = r^2 in the
-    open segment (the first sphere that blocks ends the segment's loop)."""
+    """``blocked_by_spheres``: per segment, the spheres in turn (the first that blocks ends
+    the segment's loop)."""
     n, m = centres.shape[0], centres.shape[1]
     out = np.zeros(n, dtype=np.bool_)
     r2 = radius * radius
     for i in range(n):
-        dx, dy, dz = ends[i, 0] - origins[i, 0], ends[i, 1] - origins[i, 1], ends[i, 2] - origins[i, 2]
+        ox, oy, oz = origins[i, 0], origins[i, 1], origins[i, 2]
+        dx, dy, dz = ends[i, 0] - ox, ends[i, 1] - oy, ends[i, 2] - oz
         a = dx * dx + dy * dy + dz * dz
-        a_safe = max(a, _EPS)
         for k in range(m):
-            fx = origins[i, 0] - centres[i, k, 0]
-            fy = origins[i, 1] - centres[i, k, 1]
-            fz = origins[i, 2] - centres[i, k, 2]
-            c = fx * fx + fy * fy + fz * fz - r2
-            if c < 0:  # the origin inside: ignored
-                continue
-            b = 2.0 * (dx * fx + dy * fy + dz * fz)
-            disc = b * b - 4 * a * c
-            if disc < 0:
-                continue
-            root = np.sqrt(disc)
-            s0, s1 = (-b - root) / (2 * a_safe), (-b + root) / (2 * a_safe)
-            if (_EPS < s0 < _END) or (_EPS < s1 < _END):
+            c = centres[i, k]
+            if _hits_sphere(ox, oy, oz, dx, dy, dz, a, c[0], c[1], c[2], r2):
                 out[i] = True
                 break
+    return out
+
+
+def blocked_by_hubs(origins: Vec, ends: Vec, hubs: Vec, owner: NDArray[np.int64], radius: float,
+                    need: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+    """Per frame and point ``(f, n)``: does the line from the frame's camera ``origins[f]``
+    ``(f,3)`` to ``ends`` ``(f,n,3)`` pass through one of the frame's hub spheres ``hubs``
+    ``(f,m,3)``? ``owner`` ``(n,)``: the hub each point sits on. The same answers as
+    ``blocked_by_spheres`` with every hub seen by every segment; a hub is tested only against
+    the points of the vehicles whose line of sight it comes near (within the radius plus how
+    far their points lie from their hub), so a swarm costs about its vehicles squared per
+    frame, not its points times its vehicles. ``need`` ``(f, n)``: the points whose answer is
+    wanted (the others read False)."""
+    f, n = ends.shape[:2]
+    if hubs.shape[1] == 0 or n == 0:
+        return np.zeros((f, n), dtype=bool)
+    need = np.ones((f, n), dtype=bool) if need is None else np.ascontiguousarray(need, dtype=bool)
+    return _hubs(np.ascontiguousarray(origins, np.float64), np.ascontiguousarray(ends, np.float64),
+                 np.ascontiguousarray(hubs, np.float64), np.ascontiguousarray(owner, np.int64), float(radius),
+                 need)
+
+
+@njit(cache=True)
+def _hubs(origins: Vec, ends: Vec, hubs: Vec, owner: NDArray[np.int64], radius: float,
+          need: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``blocked_by_hubs``. Every point of vehicle ``j`` lies within ``reach[j]`` of its hub, so
+    its segment stays within ``reach[j]`` of the segment from the origin to that hub (points at
+    the same fraction of both are at most that far apart): a sphere farther than ``radius +
+    reach[j]`` from the hub's segment cannot block it."""
+    n_f, n = ends.shape[0], ends.shape[1]
+    m = hubs.shape[1]
+    out = np.zeros((n_f, n), dtype=np.bool_)
+    r2 = radius * radius
+    reach = np.zeros(m)
+    wanted = np.zeros(m, dtype=np.bool_)
+    near = np.zeros((m, m), dtype=np.bool_)
+    for f in range(n_f):
+        ox, oy, oz = origins[f, 0], origins[f, 1], origins[f, 2]
+        reach[:] = 0.0
+        wanted[:] = False
+        for i in range(n):
+            j = owner[i]
+            ex, ey, ez = (ends[f, i, 0] - hubs[f, j, 0], ends[f, i, 1] - hubs[f, j, 1],
+                          ends[f, i, 2] - hubs[f, j, 2])
+            reach[j] = max(reach[j], np.sqrt(ex * ex + ey * ey + ez * ez))
+            wanted[j] |= need[f, i]
+        for j in range(m):
+            if not wanted[j]:
+                continue
+            dx, dy, dz = hubs[f, j, 0] - ox, hubs[f, j, 1] - oy, hubs[f, j, 2] - oz
+            a = max(dx * dx + dy * dy + dz * dz, _EPS)
+            gate = radius + reach[j] + 1e-6
+            for k in range(m):
+                px, py, pz = hubs[f, k, 0] - ox, hubs[f, k, 1] - oy, hubs[f, k, 2] - oz
+                s = min(max((px * dx + py * dy + pz * dz) / a, 0.0), 1.0)
+                qx, qy, qz = px - s * dx, py - s * dy, pz - s * dz
+                near[j, k] = qx * qx + qy * qy + qz * qz < gate * gate
+        for i in range(n):
+            if not need[f, i]:
+                continue
+            j = owner[i]
+            dx, dy, dz = ends[f, i, 0] - ox, ends[f, i, 1] - oy, ends[f, i, 2] - oz
+            a = dx * dx + dy * dy + dz * dz
+            for k in range(m):
+                if near[j, k] and _hits_sphere(ox, oy, oz, dx, dy, dz, a, hubs[f, k, 0], hubs[f, k, 1],
+                                               hubs[f, k, 2], r2):
+                    out[f, i] = True
+                    break
     return out
 
 

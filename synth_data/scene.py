@@ -165,6 +165,9 @@ class Scene:
     distractors: Distractors = field(default_factory=Distractors)
     hub_radius: float = 0.1  # m, occluding sphere at each MAV's centre
     ground_z: float = 0.0  # m, the ground plane (occludes, and is the dark half of the view)
+    # The targets as some of another scene's (``(scene, index of each target there)``): every
+    # member of a swarm sees the others, and their LEDs are placed once for all (``leds_world``).
+    within: tuple[Scene, NDArray[np.int64]] | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         s = self.codebook.signals_per_target
@@ -173,6 +176,14 @@ class Scene:
                 raise ValueError(f"target {tg.target}: layout has {len(tg.layout.signals)} signal ids, "
                                  f"the code book {s}")
             self.codebook.code_indices(tg.target)
+        if self.within is not None:
+            parent, index = self.within[0], np.asarray(self.within[1], np.int64)
+            if len(index) != len(self.targets) or not all(
+                    tg == parent.targets[k] for tg, k in zip(self.targets, index.tolist())):
+                raise ValueError("Scene.within: each target must be the other scene's target at its index")
+            if parent.codebook is not self.codebook:
+                raise ValueError("Scene.within: the other scene must show the same code book")
+            object.__setattr__(self, "within", (parent, index))
 
     @property
     def n_leds(self) -> int:
@@ -215,6 +226,10 @@ class Scene:
         last = self.__dict__.get("_leds_cache")
         if last is not None and last[0] == key:  # the rig's cameras ask for the same instants
             return last[1]
+        if self.within is not None:
+            out = self._leds_within(tt)
+            object.__setattr__(self, "_leds_cache", (key, out))
+            return out
         st = self._stack
         poses = [tg.trajectory.pose(tt) for tg in self.targets]
         centres = np.stack([p for p, _ in poses], axis=1)  # (T,m,3)
@@ -228,6 +243,21 @@ class Scene:
         for a in out:
             a.flags.writeable = False  # shared by the cameras that ask
         object.__setattr__(self, "_leds_cache", (key, out))
+        return out
+
+    def _leds_within(self, tt: Vec) -> tuple[Vec, Vec, NDArray[np.bool_], Vec]:
+        """``leds_world`` as rows of the scene this one lies ``within``: the same values."""
+        parent, index = self.within
+        rows = self.__dict__.get("_within_rows")
+        if rows is None:
+            starts = np.concatenate([[0], np.cumsum([len(t.layout) for t in parent.targets])])
+            rows = np.concatenate([np.arange(starts[k], starts[k + 1]) for k in index.tolist()])
+            rows = rows.astype(np.int64)
+            object.__setattr__(self, "_within_rows", rows)
+        pos, axes, on, centres = parent.leds_world(tt)
+        out = (pos[:, rows], axes[:, rows], on[:, rows], centres[:, index])
+        for a in out:
+            a.flags.writeable = False
         return out
 
     def code_of(self, t: float) -> NDArray[np.int64]:
@@ -245,3 +275,5 @@ class Scene:
         st["active_from"][rows] = start
         st["active_until"][rows] = end
         object.__setattr__(self, "_leds_cache", None)
+        if self.within is not None:  # where its LEDs are placed
+            self.within[0].set_active_window(int(self.within[1][index]), start, end)

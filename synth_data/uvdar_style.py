@@ -40,8 +40,9 @@ class UvdarStyleRenderer(AnalyticRenderer):
         origins = np.repeat(c_w[:, 0], n, axis=0)
         ends = geo.pos[:, 0].reshape(-1, 3)
         clear = line_of_sight(self.scene, origins, ends)
-        clear &= ~occlusion.blocked_by_spheres(origins, ends, np.repeat(geo.centres[:, 0], n, axis=0),
-                                               self.scene.hub_radius)
+        owner = self.scene.led_table()[0]
+        clear &= ~occlusion.blocked_by_hubs(c_w[:, 0], geo.pos[:, 0], geo.centres[:, 0], owner,
+                                            self.scene.hub_radius).reshape(-1)
         size = disc_size(geo.cos_a[:, 0], geo.dist[:, 0])
         visible = clear.reshape(n_f, n) & geo.facing[:, 0] & np.isfinite(geo.uv[:, 0, :, 0]) & (size > 0)
         truths = self.led_truths(times, geo, visible)

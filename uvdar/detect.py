@@ -158,8 +158,8 @@ def _noise_sigma_sparse(frame: SparseFrame, start: int, step: int) -> float:
 
 
 def _bright_sparse(frame: SparseFrame, params: DetectParams, bg: Background, label: bool
-                   ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background
-                              ] | None:
+                   ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background,
+                              NDArray[np.uint8] | None] | None:
     """``_bright_pixels`` of a sparse frame with background ``bg`` from its blocks alone, or None
     where the dense frame must be read (its base may rise above the threshold; more bright pixels
     than a sparse labelling takes). Each branch mirrors the dense one, so pixels, labels and
@@ -167,7 +167,7 @@ def _bright_sparse(frame: SparseFrame, params: DetectParams, bg: Background, lab
     none = np.zeros(0, np.int64)
     lowest = int(bg.threshold.min())
     if lowest >= 255:
-        return none, none, 0, none, bg
+        return none, none, 0, none, bg, None
     if frame.base_peak > lowest:
         return None
     varies = int(bg.threshold.max()) > lowest
@@ -186,14 +186,14 @@ def _bright_sparse(frame: SparseFrame, params: DetectParams, bg: Background, lab
     cluttered = count > params.max_bright * size
     bg = replace(bg, bright=count / size, cluttered=cluttered)
     if count == 0 or cluttered:
-        return none, none, 0, none, bg
+        return none, none, 0, none, bg, None
     if varies:
         keep = vals > bg.threshold[v // bg.tile, u // bg.tile]
-        u, v = u[keep], v[keep]
+        u, v, vals = u[keep], v[keep], vals[keep]
     if not label:
-        return u, v, 0, none, bg
+        return u, v, 0, none, bg, None
     n, lab = kernels.components(u, v)
-    return u, v, n, lab, bg
+    return u, v, n, lab, bg, vals
 
 
 def _upsample(cells: NDArray[np.uint8], tile: int, h: int, w: int) -> NDArray[np.uint8]:
@@ -206,10 +206,12 @@ def _upsample(cells: NDArray[np.uint8], tile: int, h: int, w: int) -> NDArray[np
 
 def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[np.bool_] | None,
                    background: Background | None, label: bool = True, hint: int | None = None
-                   ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background]:
+                   ) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64], Background,
+                              NDArray[np.uint8] | None]:
     """Pixels above their cell's threshold: columns, rows (raster order), their components
     (count, label per pixel: 0-based, numbered in raster order of each component's first pixel;
-    with ``label`` False, 0 and no labels) and the frame's background. ``hint``: the lowest
+    with ``label`` False, 0 and no labels), the frame's background and the pixels' values where
+    they were read on the way (a sparse frame's blocks), else None. ``hint``: the lowest
     threshold of the frame before (a decoder's), where this frame's likely lies."""
     if isinstance(img, SparseFrame):
         # The background is the dense frame's: a frame read densely after all keeps it.
@@ -229,7 +231,7 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
     bg = background if background is not None else estimate_background(img, params)
     lowest = int(bg.threshold.min())
     if lowest >= 255:
-        return none, none, 0, none, bg
+        return none, none, 0, none, bg, None
     allowed = None if mask is None else np.asarray(mask, dtype=bool).view(np.uint8)
     varies = int(bg.threshold.max()) > lowest
     # The grid's samples tell whether the lowest threshold leaves few pixels to sort per cell.
@@ -252,19 +254,19 @@ def _bright_pixels(img: NDArray[np.uint8], params: DetectParams, mask: NDArray[n
     cluttered = count > params.max_bright * img.size
     bg = replace(bg, bright=count / img.size, cluttered=cluttered)
     if count == 0 or cluttered:
-        return none, none, 0, none, bg
+        return none, none, 0, none, bg, None
     nz = cv2.findNonZero(binary).reshape(-1, 2)
     us, vs = nz[:, 0].astype(np.int64), nz[:, 1].astype(np.int64)
     if varies:  # a few pixels above the lowest threshold: each against its own cell's
         keep = img[vs, us] > bg.threshold[vs // bg.tile, us // bg.tile]
         us, vs = us[keep], vs[keep]
     if not label:
-        return us, vs, 0, none, bg
+        return us, vs, 0, none, bg, None
     if count > params.sparse_limit:  # many (the binary is final here): one OpenCV labelling
         n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_SAUF)
-        return us, vs, n - 1, labels[vs, us].astype(np.int64) - 1, bg
+        return us, vs, n - 1, labels[vs, us].astype(np.int64) - 1, bg, None
     n, lab = kernels.components(us, vs)
-    return us, vs, n, lab, bg
+    return us, vs, n, lab, bg, None
 
 
 def glare_fragments(uv: Vec, intensity: Vec, area: NDArray[np.int64], source_area: int = 16,
@@ -299,10 +301,11 @@ def find_blobs(image: NDArray[np.uint8] | SparseFrame, params: DetectParams = De
     markers and the frame's background (for its headroom). ``hint`` (DN): the lowest threshold
     of the frame before, which saves a pass over a steady background (the result is the same)."""
     img = image if isinstance(image, SparseFrame) else np.asarray(image)
-    us, vs, n, lab, bg = _bright_pixels(img, params, mask, background, hint=hint)
+    us, vs, n, lab, bg, values = _bright_pixels(img, params, mask, background, hint=hint)
     if n == 0:
         return Blobs.empty(), bg
-    values = img.at(vs, us) if isinstance(img, SparseFrame) else img[vs, us]
+    if values is None:
+        values = img.at(vs, us) if isinstance(img, SparseFrame) else img[vs, us]
     cent, sums, area, peak = kernels.measure(values, bg.level, bg.tile, us, vs, lab, n)
     keep = area <= params.max_area
     if min_peak is not None:
@@ -328,7 +331,7 @@ def find_fast_ring(image: NDArray[np.uint8] | SparseFrame, params: DetectParams 
     system). Returns the markers and the frame's background; ``hint`` as for ``find_blobs``."""
     img = image.dense() if isinstance(image, SparseFrame) else np.asarray(image)  # the ring reads around
     h, w = img.shape
-    us, vs, n, _, bg = _bright_pixels(img, params, mask, background, label=False, hint=hint)
+    us, vs, n, _, bg, _ = _bright_pixels(img, params, mask, background, label=False, hint=hint)
     radius = params.ring_radius
     keep = (us >= radius) & (us < w - radius) & (vs >= radius) & (vs < h - radius)
     us, vs = us[keep], vs[keep]

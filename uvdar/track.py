@@ -210,14 +210,17 @@ class MarkerTracker:
         dt = (frame - self.last_seen[dark]).astype(np.float64)
         pred = self.uv[dark] + self.velocity[dark] * dt[:, None]
         radius = np.sqrt(np.asarray(blobs.area[lit], dtype=np.float64) / np.pi) + self.params.blend_margin
-        inside = np.linalg.norm(pred[:, None, :] - blobs.uv[lit][None, :, :], axis=2) <= radius[None, :]
+        d = pred[:, None, :] - blobs.uv[lit][None, :, :]
+        inside = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) <= radius[None, :]
         if self.params.intensity_ratio is not None:  # a blend holds the track's spot: as bright at least
             bright = np.asarray(blobs.intensity, dtype=np.float64)[lit]
             inside &= bright[None, :] * self.params.intensity_ratio >= self.intensity[dark][:, None]
         blended = lit[inside.any(axis=0)]
         inside = inside.any(axis=1)
         rows = dark[inside]
-        owner = r[np.isin(c, blended)]
+        is_blend = np.zeros(len(blobs), dtype=bool)
+        is_blend[blended] = True
+        owner = r[is_blend[c]]
         self.intensity[owner] = before[owner]
         self.uv[rows] = pred[inside]
         self.last_seen[rows] = frame

@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from synth_data import analytic
 from synth_data import scene as sc
 from synth_data.analytic import AnalyticRenderer, SensorParams
 from synth_data.scenario import load_scenario
@@ -170,7 +171,7 @@ def _bright_background(renderer):
     """A sky gradient from 0 to 400 DN (its fixed-point noise wraps in int16 at the top)."""
     h, w = renderer.height, renderer.width
     renderer.set_background(np.repeat(np.linspace(0.0, 400.0, h, dtype=np.float32)[:, None], w, axis=1))
-    renderer._background = lambda up: None  # keep it for every pose
+    renderer._background = lambda up, key=None: None  # keep it for every pose
 
 
 @pytest.mark.parametrize("case", ["leds", "glints", "bright-background", "sun"])
@@ -201,3 +202,62 @@ def test_sparse_frames_hold_the_pixels_of_the_dense_render(hover3, case):
             assert min(blocks) == 1.0  # drawn dense, handed over whole
         else:
             assert 0 < max(blocks) < 0.05  # only where light was drawn
+
+
+def _swarm_scene(within: bool = False) -> sc.Scene:
+    """Four-LED MAVs from 1.2 m to 45 m off the observer, one crossing fast (motion blur),
+    blinking; with ``within``, the targets' LEDs placed by a scene that also holds the
+    observer (``Scene.within``)."""
+    rng = np.random.default_rng(3)
+    base = load_scenario("hover-3").scene
+    layout = base.targets[0].layout
+    book = base.codebook
+    ranges = np.concatenate([[1.2, 2.0], rng.uniform(3.0, 45.0, 14)])
+    angle = rng.uniform(-np.pi, np.pi, len(ranges))
+    tracks = [sc.Static((r * np.cos(a), r * np.sin(a), 3.0 + rng.uniform(-1, 1)), yaw=rng.uniform(-3, 3))
+              for r, a in zip(ranges, angle)]
+    tracks.append(sc.Linear((-3.0, 3.0, 3.2), (25.0, 0.0, 0.0)))
+    vehicles = tuple(sc.Target(k % 2, tr, layout, clock_offset=0.3 * k / 60.0) for k, tr in enumerate(tracks))
+    observer = sc.Target(0, sc.Static((0.0, 0.0, 3.0)), layout)
+    common = dict(rig=base.rig, codebook=book, hub_radius=0.1)
+    if not within:
+        return sc.Scene(observer=observer.trajectory, targets=vehicles, **common)
+    swarm = sc.Scene(observer=observer.trajectory, targets=(observer,) + vehicles, **common)
+    return sc.Scene(observer=observer.trajectory, targets=vehicles,
+                    within=(swarm, np.arange(1, len(tracks) + 1)), **common)
+
+
+def test_each_source_in_its_own_window_draws_the_pixels_of_the_batch_window(monkeypatch):
+    """Each LED's PSF is drawn in the least window that holds all it gives above 0.2 DN,
+    not in the brightest LED's: the frames are the same, bit for bit (a near, saturated LED
+    beside LEDs 45 m off, and one streaking)."""
+    scene = _swarm_scene()
+    times = np.arange(12) / 60.0 + 0.3
+    for cam in scene.rig.cameras:
+        own = AnalyticRenderer(scene, cam, SensorParams(), seed=5).render_batch(times)
+        with monkeypatch.context() as m:
+            m.setattr(analytic, "_RADIUS_STEPS", ())  # every LED in the batch's window
+            batch = AnalyticRenderer(scene, cam, SensorParams(), seed=5).render_batch(times)
+        for a, b in zip(own, batch):
+            np.testing.assert_array_equal(a.image, b.image)
+        assert max(int(f.image.max()) for f in own) == 255
+
+
+def test_frames_without_truth_and_with_leds_placed_within_a_swarm_are_the_same_frames():
+    """The closed loop's frames (no truth, so the LEDs dark towards the camera are not
+    projected; every vehicle's LEDs placed once for all observers) are the frames."""
+    alone, within = _swarm_scene(), _swarm_scene(within=True)
+    times = np.arange(6) / 60.0 + 0.2
+    cam = alone.rig.cameras[0]
+    full = AnalyticRenderer(alone, cam, SensorParams(), seed=2).render_batch(times, sparse=True)
+    lean = AnalyticRenderer(within, cam, SensorParams(), seed=2).render_batch(times, sparse=True, truth=False)
+    for a, b in zip(full, lean):
+        assert a.truth is not None and b.truth is None
+        np.testing.assert_array_equal(a.image.dense(), b.image.dense())
+    within.set_active_window(3, 0.25)  # forwarded to the scene that places the LEDs
+    alone.set_active_window(3, 0.25)
+    for a, b in zip(alone.leds_world(times), within.leds_world(times)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="within"):
+        sc.Scene(observer=alone.observer, rig=alone.rig, targets=alone.targets[:2], codebook=alone.codebook,
+                 within=(within.within[0], np.array([2, 1])))

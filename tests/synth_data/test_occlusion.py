@@ -44,3 +44,24 @@ def test_spheres_edge_cases():
     c = np.array([[[5.0, 0.05, 0]], [[5.0, 2.0, 0]], [[0.0, 0, 1.0]]])
     np.testing.assert_array_equal(occlusion.blocked_by_spheres(o, e, c, 0.1), [True, False, False])
     assert occlusion.blocked_by_spheres(o, e, np.zeros((3, 0, 3)), 0.1).tolist() == [False] * 3
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hub_spheres_give_the_answers_of_every_sphere_against_every_segment(seed):
+    """A swarm's hubs are tested only against the vehicles whose line of sight they come
+    near; the answers are those of every hub against every LED's segment."""
+    rng = np.random.default_rng(seed)
+    n_f, m, per = 3, 40, 6
+    hubs = rng.uniform(-6, 6, (n_f, m, 3))
+    owner = np.repeat(np.arange(m), per)
+    ends = hubs[:, owner] + rng.normal(0, 0.12, (n_f, m * per, 3))  # LEDs about their hub
+    origins = rng.uniform(-6, 6, (n_f, 3))
+    origins[0] = hubs[0, 3]  # a camera inside a hub: that sphere is ignored
+    got = occlusion.blocked_by_hubs(origins, ends, hubs, owner, 0.3)
+    ref = occlusion.blocked_by_spheres(np.repeat(origins, m * per, axis=0), ends.reshape(-1, 3),
+                                       np.repeat(hubs, m * per, axis=0), 0.3).reshape(n_f, -1)
+    np.testing.assert_array_equal(got, ref)
+    assert 0.05 < got.mean() < 0.95
+    need = rng.random(ref.shape) < 0.3  # only these answers wanted: the others read False
+    got = occlusion.blocked_by_hubs(origins, ends, hubs, owner, 0.3, need)
+    np.testing.assert_array_equal(got, ref & need)
