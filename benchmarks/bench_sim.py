@@ -10,7 +10,8 @@ reports the real time factor of ``four-uvdar-one-nocomm`` and, for 4, 10, 30 and
 (beyond 26, the most the real Manchester code set tells apart, generated 20-bit codes), how
 the time splits into rendering, decoding and the rest (control, physics), with sparse frames
 (the lit blocks over the analytic background, as the closed loop flies) and with dense ones in
-the same run, beside the naive OpenCV pipeline's frames/s on one rendered frame (the targets
+the same run, and with the cameras rendered one by one rather than in passes over many cameras
+(``render_many``), beside the naive OpenCV pipeline's frames/s on one rendered frame (the targets
 of render sensing hold where it does 500 frames/s: ``--render-only`` runs just these rows),
 and with the CNN finding the predator on rendered RGB frames (one core), each camera keeping
 its scene and rendering the drone's window, against a new scene and the sensor over the whole
@@ -137,9 +138,10 @@ def naive_fps(frames: int = 400) -> float:
         return frames / (time.perf_counter() - start)
 
 
-def render_run(n: int, duration: float, sparse: bool = True) -> dict:
+def render_run(n: int, duration: float, sparse: bool = True, batched: bool = True) -> dict:
     """``--sensing render`` with ``n`` MAVs: real time factor and where the time goes; with
-    ``sparse`` False the frames are rendered and decoded dense (every pixel)."""
+    ``sparse`` False the frames are rendered and decoded dense (every pixel); with ``batched``
+    False the cameras are rendered one by one, not in passes over many cameras."""
     data = {
         "name": f"bench-render-{n}", "duration": duration, "params": "gazebo-4-uvdar", "sensing": "render",
         "uvdar_rig": "left-right-back",  # the 4-MAV UVDAR scenarios' rig
@@ -152,11 +154,13 @@ def render_run(n: int, duration: float, sparse: bool = True) -> dict:
     sim = Simulation(scenario)  # a renderer and a decoder per camera and MAV
     setup = time.perf_counter() - start
     sim.sensing.sparse = sparse
+    sim.sensing.batched = batched
     start = time.perf_counter()
     result = sim.run()
     wall = time.perf_counter() - start
     t = sim.sensing.timing
-    return {"mavs": n, "frames": "sparse" if sparse else "dense", "simulated_s": duration, "wall_s": wall,
+    return {"mavs": n, "frames": "sparse" if sparse else "dense", "batched": batched and sparse,
+            "simulated_s": duration, "wall_s": wall,
             "real_time_factor": duration / wall, "ms_per_camera_frame": 1e3 * wall / max(t["frames"], 1),
             "frames_rendered": t["frames"], "render_s": t["render_s"], "decode_s": t["decode_s"],
             "control_and_rest_s": wall - t["render_s"] - t["decode_s"], "setup_s": setup,
@@ -197,9 +201,10 @@ def render_rows(sizes: list[tuple[int, float]]) -> dict:
     rig_photometry(SensorParams())
     SpreadModel.from_layout(load_layout())
     once = time.perf_counter() - start
-    sparse, dense = [], []
-    for n, d in sizes:  # in turn, so that both see the VM at the same speed
+    sparse, alone, dense = [], [], []
+    for n, d in sizes:  # in turn, so that all see the VM at the same speed
         sparse.append(render_run(n, d))
+        alone.append(render_run(n, d, batched=False))
         dense.append(render_run(n, d, sparse=False))
     render4 = load_sim_scenario("four-uvdar-one-nocomm").spec.model_dump()
     render4["sensing"] = "render"
@@ -209,11 +214,12 @@ def render_rows(sizes: list[tuple[int, float]]) -> dict:
             "cnn_predator_per_frame_scene": cnn_run(windowed=False)}
     after = naive_fps()
     naive = 0.5 * (before + after)
-    for s, d in zip(sparse, dense):
+    for s, a, d in zip(sparse, alone, dense):
         s["speed_vs_dense"] = s["real_time_factor"] / d["real_time_factor"]
+        s["speed_vs_one_by_one"] = s["real_time_factor"] / a["real_time_factor"]
         s["target_scale"] = naive / 500.0  # the targets hold where the naive pipeline does 500 frames/s
-    return {**four, "render_scaling": sparse, "render_scaling_dense": dense, "naive_fps_one_core": naive,
-            "render_setup_once_s": once,
+    return {**four, "render_scaling": sparse, "render_scaling_one_by_one": alone,
+            "render_scaling_dense": dense, "naive_fps_one_core": naive, "render_setup_once_s": once,
             "naive_fps_before_after": [before, after],
             "render_codes": "up to 26 MAVs: the real Manchester set (28 codes, 2 reserved); more: "
                             "generated 20-bit codes of cyclic Hamming distance 3"}

@@ -796,10 +796,13 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "",
         ]
         dense = {r["mavs"]: r for r in sm.get("render_scaling_dense", [])}
+        alone = {r["mavs"]: r for r in sm.get("render_scaling_one_by_one", [])}
         if "naive_fps_one_core" in sm:
             lines += [f"Render sensing with sparse frames (the lit blocks over the analytic background, "
-                      f"decoded without a full-frame pass: what the closed loop flies) beside dense frames "
-                      f"(every pixel rendered and decoded), in the same run; the naive OpenCV pipeline "
+                      f"decoded without a full-frame pass, every camera of every MAV rendered in passes "
+                      f"over many cameras: what the closed loop flies) beside the same frames rendered "
+                      f"camera by camera and dense frames (every pixel rendered and decoded), in the same "
+                      f"run; the naive OpenCV pipeline "
                       f"did {sm['naive_fps_one_core']:.0f} frames/s on one rendered frame in it (the "
                       f"targets hold at 500).", ""]
         if "render_setup_once_s" in sm:
@@ -809,14 +812,16 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                       f"{sm['render_setup_once_s']:.1f} s.", ""]
         lines += [
             "| render sensing, MAVs | real time factor | ms per camera frame | render [s] | decode [s] | "
-            "control and rest [s] | setup [s] | dense frames: real time factor | sparse / dense |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "control and rest [s] | setup [s] | camera by camera: real time factor | dense frames: real time "
+            "factor | many cameras / camera by camera | sparse / dense |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         lines += [
             f"| {r['mavs']} | {r['real_time_factor']:.2f} | {_f(r.get('ms_per_camera_frame'))} | "
             f"{r['render_s']:.1f} | {r['decode_s']:.1f} | {r['control_and_rest_s']:.1f} | "
-            f"{_f(r.get('setup_s'))} | "
-            f"{_f(dense.get(r['mavs'], {}).get('real_time_factor'))} | {_f(r.get('speed_vs_dense'))} |"
+            f"{_f(r.get('setup_s'))} | {_f(alone.get(r['mavs'], {}).get('real_time_factor'))} | "
+            f"{_f(dense.get(r['mavs'], {}).get('real_time_factor'))} | {_f(r.get('speed_vs_one_by_one'))} | "
+            f"{_f(r.get('speed_vs_dense'))} |"
             for r in sm["render_scaling"]
         ]
         if "cnn_predator" in sm:

@@ -27,7 +27,7 @@ from sim.sensing import WorldState
 from sim.sensing_model import UvdarModelSensing
 from sim.world import make_world
 from synth_data import scene as sc
-from synth_data.analytic import AnalyticRenderer, SensorParams
+from synth_data.analytic import AnalyticRenderer, SensorParams, render_many
 from synth_data.photometry import calibrate_photometry
 from uvdar.camera import default_rig, named_rig
 from uvdar.decode import DecoderParams, UvdarDecoder, fuse_rig
@@ -98,6 +98,9 @@ class UvdarRenderSensing(UvdarModelSensing):
     # (``uvdar.sparse``): the decoder's markers are those of the dense frames, at the cost of
     # the LEDs in view instead of the pixels of the frame. False: dense frames.
     sparse = True
+    # Sparse frames of every camera of every MAV rendered in passes over many cameras
+    # (``render_many``: each camera's frames those it renders alone). False: camera by camera.
+    batched = True
 
     def __init__(self, sc_, channel, rng: np.random.Generator, control_dt: float) -> None:
         super().__init__(sc_, channel, rng, control_dt)
@@ -245,19 +248,27 @@ class UvdarRenderSensing(UvdarModelSensing):
         own = state.mavs.p
         pred_rel = np.zeros((n, 3))
         sees = np.zeros(n, dtype=bool)
+        t0 = time.perf_counter()
+        # Every camera of every MAV in passes over many cameras (render_many: each camera's
+        # frames are those it renders alone).
+        cameras = [r for rs in self.renderers for r in rs]
+        if not len(frame_times):
+            rendered = [[] for _ in cameras]
+        elif self.sparse and self.batched:
+            rendered = render_many(cameras, frame_times)
+        else:
+            rendered = [r.render_batch(frame_times, sparse=self.sparse, truth=False) for r in cameras]
+        self.timing["render_s"] += time.perf_counter() - t0
         for i in range(n):
             latest = {}
-            for cam, renderer, decoder in zip(self.rig, self.renderers[i], self.decoders[i]):
+            for k, (cam, decoder) in enumerate(zip(self.rig, self.decoders[i])):
                 est = None
-                t0 = time.perf_counter()
-                frames = (renderer.render_batch(frame_times, sparse=self.sparse, truth=False)
-                          if len(frame_times) else [])
                 t1 = time.perf_counter()
+                frames = rendered[i * len(self.rig.cameras) + k]
                 for f in frames[:-1]:  # only the last frame's estimates reach the controller
                     decoder.update(f.image, int(round(f.t * FPS)), f.t)
                 if frames:
                     est = decoder.process(frames[-1].image, int(round(frames[-1].t * FPS)), frames[-1].t)
-                self.timing["render_s"] += t1 - t0
                 self.timing["decode_s"] += time.perf_counter() - t1
                 self.timing["frames"] += len(frames)
                 if est is not None:

@@ -17,6 +17,7 @@ the renderer fast enough for closed loops; ``render`` is a batch of one.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import cv2
@@ -315,34 +316,7 @@ class AnalyticRenderer:
         instants of the frames in which an LED shines towards the camera at some instant (NaN
         elsewhere, and at mid-exposure): all that its light needs, not its truth.
         """
-        s = self.sensor
-        n_f, n_t = times.shape
-        pos, axes, on, centres = self.scene.leds_world(times.ravel())
-        n = pos.shape[1]
-        pos = pos.reshape(n_f, n_t, n, 3)
-        axes = axes.reshape(n_f, n_t, n, 3)
-        on = on.reshape(n_f, n_t, n)
-        rel = pos - c_w[:, :, None, :]
-        xyz = rel @ R_wc  # R_wc^T rel, per LED
-        # Sums over the 3 components written out: the same additions as np.sum's, in order,
-        # without a reduction over a short axis.
-        sq = rel * rel
-        dist = np.sqrt(sq[..., 0] + sq[..., 1] + sq[..., 2])
-        dot = axes * rel
-        cos_a = -(dot[..., 0] + dot[..., 1] + dot[..., 2]) / np.maximum(dist, 1e-9)
-        facing = cos_a > 0
-        if lit_only:
-            f_i, l_i = np.nonzero((on[:, 1:] & facing[:, 1:]).any(axis=1))
-            uv = np.full((n_f, n_t, n, 2), np.nan)
-            uv[f_i, 1:, l_i] = self.camera.model.project(xyz[f_i, 1:, l_i].reshape(-1, 3)).reshape(
-                len(f_i), n_t - 1, 2)
-        else:
-            uv = self.camera.model.project(xyz.reshape(-1, 3)).reshape(n_f, n_t, n, 2)
-        cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
-        flux = (s.led_flux * s.exposure_ms / s.subsamples) * cone / np.maximum(dist, 1e-3) ** 2
-        flux = np.where(on & facing & np.isfinite(uv[..., 0]), flux, 0.0)
-        return LedGeometry(pos=pos, xyz=xyz, uv=uv, on=on, facing=facing, cos_a=cos_a, dist=dist,
-                           flux=flux, centres=centres.reshape(n_f, n_t, -1, 3))
+        return _camera(_led_geometry([self], times, R_wc[None], c_w[None], lit_only), 0)
 
     def led_truths(self, times: Vec, geo: LedGeometry, visible: NDArray[np.bool_]) -> list[LedTruth]:
         """Per frame truth from the geometry and a ``(f, n)`` visibility."""
@@ -357,21 +331,8 @@ class AnalyticRenderer:
                     ) -> tuple[Sources, list[LedTruth] | list[None]]:
         """The scene's LEDs as light sources in ``f`` frames, and each frame's truth (None
         without ``truth``)."""
-        geo = self.led_geometry(times, R_wc, c_w, lit_only=not truth)
-        n_f, _, n = geo.flux.shape
-        # Occluders do not move noticeably within one exposure: test at mid-exposure only.
-        origins = np.repeat(c_w[:, 0], n, axis=0)
-        ends = geo.pos[:, 0].reshape(-1, 3)
-        clear = line_of_sight(self.scene, origins, ends)
-        owner = self.scene.led_table()[0]
-        need = None if truth else (geo.flux[:, 1:] > 0).any(axis=1)  # no truth: only the lit LEDs'
-        clear &= ~occlusion.blocked_by_hubs(c_w[:, 0], geo.pos[:, 0], geo.centres[:, 0], owner,
-                                            self.scene.hub_radius, need).reshape(-1)
-        clear = clear.reshape(n_f, n)
-        visible = clear & geo.facing[:, 0] & np.isfinite(geo.uv[:, 0, :, 0])
-        flux = geo.flux * clear[:, None, :]
-        sources = Sources(uv=np.swapaxes(geo.uv[:, 1:], 1, 2), flux=np.swapaxes(flux[:, 1:], 1, 2))
-        return sources, self.led_truths(times, geo, visible) if truth else [None] * n_f
+        sources, truths = _led_sources([self], times, R_wc[None], c_w[None], truth)
+        return Sources(uv=sources.uv[0], flux=sources.flux[0]), truths[0]
 
     def glint_sources(self, R_wc: Vec, c_w: Vec) -> Sources:
         """Static glints (reflections) as sources ``(f,k,1)`` for camera poses ``(f,3,3)``, ``(f,3)``."""
@@ -422,69 +383,7 @@ class AnalyticRenderer:
     def _deposits(self, src: Sources, sigma: float, halo: bool) -> tuple[NDArray[np.int64], Vec] | None:
         """What the sources' PSFs (with shot noise) add to the frames: flat pixel indices
         ``f * h * w + row * w + column`` (sorted, unique) and the DN each receives; None if nothing."""
-        total = src.flux.sum(axis=2)  # (f,n)
-        frame_of, which = np.nonzero(total > 0.5)
-        if len(which) == 0:
-            return None
-        uv = np.nan_to_num(src.uv[frame_of, which])  # (k,s,2)
-        flux = src.flux[frame_of, which]  # (k,s)
-        s = self.sensor
-        use_halo = halo and s.halo_fraction > 0
-        reach_sigma = s.halo_sigma if use_halo else sigma
-        reach_flux = total.max() * (s.halo_fraction if use_halo else 1.0)
-        # Patch radius: where the widest component falls below 0.25 DN, at most 4 sigma + 2.
-        level = max(reach_flux / (2 * np.pi * reach_sigma**2) / 0.25, 1.0)
-        centre = (flux[..., None] * uv).sum(axis=1) / flux.sum(axis=1)[:, None]
-        streak = np.abs(uv - centre[:, None, :]).max()  # motion within the exposure, px
-        radius = int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
-                         np.ceil(4 * reach_sigma) + 2) + np.ceil(min(streak, 64.0)))
-        # Each source's own window: the smallest radius (from a few steps, at most the batch's)
-        # beyond which its PSF provably adds at most a fifth of a DN. A pixel outside it gets
-        # no more than the pixels the batch's window would have drawn there (below 0.25 DN:
-        # none), so the drawn pixels and their values are the same, at the cost of each
-        # source's own footprint rather than the brightest one's.
-        steps = np.array([r for r in _RADIUS_STEPS if r < radius] + [radius])
-        window = _footprint_window(flux.sum(axis=1), np.abs(uv - centre[:, None, :]).max(axis=(1, 2)), sigma,
-                                   s.halo_sigma if use_halo else None, s.halo_fraction if use_halo else 0.0,
-                                   steps)
-        parts = []
-        for r in np.unique(window).tolist():
-            sel = np.nonzero(window == r)[0]
-            parts.append(self._patch_pixels(sel, uv[sel], flux[sel], centre[sel], r, sigma, use_halo))
-        kk = np.concatenate([q[0] for q in parts])
-        order = np.argsort(kk, kind="stable")  # source by source, each in raster order: as one batch
-        kk, rows, cols, signal = (np.concatenate([q[i] for q in parts])[order] for i in range(4))
-        inside = (rows >= 0) & (rows < self.height) & (cols >= 0) & (cols < self.width)
-        signal = signal[inside]
-        signal = signal + np.sqrt(s.gain * signal) * self.rng.standard_normal(signal.shape)
-        idx = (frame_of[kk[inside]] * self.height + rows[inside]) * self.width + cols[inside]
-        uniq, inv = np.unique(idx, return_inverse=True)
-        return uniq, np.bincount(inv, weights=signal)
-
-    def _patch_pixels(self, sel: NDArray[np.int64], uv: Vec, flux: Vec, centre: Vec, radius: int,
-                      sigma: float, halo: bool
-                      ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], Vec]:
-        """The pixels above 0.25 DN of the PSFs of sources ``sel`` (``uv`` ``(k,s,2)``, ``flux``
-        ``(k,s)``, flux-weighted ``centre`` ``(k,2)``) in windows of ``radius`` px about their
-        centres: source (from ``sel``), row, column and DN, source by source in raster order."""
-        s = self.sensor
-        size = 2 * radius + 1
-        origin = np.round(centre).astype(np.int64) - radius  # (k,2): column, row
-        o_s = np.broadcast_to(origin[:, None, :], uv.shape)
-        # patch[k] = sum_s flux[k,s] gy[k,s]^T gx[k,s] (separable PSF), core and halo
-        # stacked along s so that one batched matrix product does it.
-        gx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, sigma)  # (k,s,size)
-        gy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, sigma)
-        wy = gy * (flux * (1.0 - s.halo_fraction) if halo else flux)[..., None]
-        if halo:
-            hx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, s.halo_sigma)
-            hy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, s.halo_sigma)
-            wy = np.concatenate([wy, hy * (flux * s.halo_fraction)[..., None]], axis=1)
-            gx = np.concatenate([gx, hx], axis=1)
-        patch = np.matmul(np.swapaxes(wy, 1, 2), gx)  # (k,size,size): rows, columns
-        # Only pixels that receive at least a quarter DN are worth drawing.
-        kk, rr, cc = np.nonzero(patch > 0.25)
-        return sel[kk], origin[kk, 1] + rr, origin[kk, 0] + cc, patch[kk, rr, cc]
+        return _deposits([self], Sources(uv=src.uv[None], flux=src.flux[None]), sigma, halo)[0]
 
     def _splat(self, images: NDArray[np.uint8], src: Sources, sigma: float, halo: bool) -> None:
         """Add the sources' PSFs (and shot noise) into the ``(f,h,w)`` images in place."""
@@ -508,16 +407,10 @@ class AnalyticRenderer:
         if not sparse:
             images = np.empty((n_f, self.height, self.width), np.uint8)
             work = np.empty((self.height, self.width), np.int16)
-        bases = []
-        ups = R_wc[:, 0, 2, :]  # the world's up in the camera frame at mid-exposure: R_wc^T e_z
-        for k, key in enumerate(map(tuple, np.round(ups, 3).tolist())):
-            if key != self._bg_key:
-                self._background(ups[k], key)
-            if sparse:  # the same draw as _noisy_background's
-                bases.append(NoisyBase(self._noise, int(self.rng.integers(0, self.height * self.width)),
-                                       self._bg64, self._sigma4, self._bg_peak))
-            else:
+            for k in self._frame_backgrounds(R_wc):
                 self._noisy_background(images[k], work)
+        else:
+            bases = self._bases(R_wc)
         sources, truths = self.led_sources(times, R_wc, c_w, truth)
         glints = self.glint_sources(R_wc[:, 0], c_w[:, 0]) if len(self.scene.distractors.glints) else None
         if sparse:
@@ -535,6 +428,21 @@ class AnalyticRenderer:
             frames = list(images)
         return [Frame(image=frames[k], truth=truths[k], t=float(times[k, 0]), camera=self.camera.name)
                 for k in range(n_f)]
+
+    def _bases(self, R_wc: Vec) -> list[NoisyBase]:
+        """The noisy background of each frame ``(f,)`` of camera rotations ``R_wc`` ``(f, 1+s,
+        3, 3)``: a window of the noise drawn per frame, as ``_noisy_background`` draws it."""
+        return [NoisyBase(self._noise, int(self.rng.integers(0, self.height * self.width)), self._bg64,
+                          self._sigma4, self._bg_peak) for _ in self._frame_backgrounds(R_wc)]
+
+    def _frame_backgrounds(self, R_wc: Vec) -> Iterator[int]:
+        """Each frame's index in turn, its background set for the world's up direction in the
+        camera at mid-exposure (``R_wc`` ``(f, 1+s, 3, 3)``: that is R_wc^T e_z)."""
+        ups = R_wc[:, 0, 2, :]
+        for k, key in enumerate(map(tuple, np.round(ups, 3).tolist())):
+            if key != self._bg_key:
+                self._background(ups[k], key)
+            yield k
 
     def _sparse_frames(self, bases: list[NoisyBase], drawn: list[tuple[NDArray[np.int64], Vec]]
                        ) -> list[SparseFrame]:
@@ -573,3 +481,212 @@ class AnalyticRenderer:
     def render(self, t: float) -> Frame:
         """The frame whose exposure is centred at ``t`` (s)."""
         return self.render_batch([t])[0]
+
+
+# --- many cameras at once ---------------------------------------------------------------
+# A swarm's closed loop renders every camera of every MAV at each step: the renderers below
+# compute the geometry and the PSFs of many cameras in one pass (leading axis: the camera),
+# each camera's random draws from its own stream in the order ``render_batch`` makes them, so
+# that each camera's frames are those it renders alone, bit for bit. ``render_batch`` itself
+# is the pass over one camera.
+
+_CHUNK_POINTS = 1 << 18  # LED instants per pass over many cameras (a few MB per array)
+
+
+def _camera(geo: LedGeometry, c: int) -> LedGeometry:
+    """Camera ``c``'s geometry of a pass over many cameras."""
+    return LedGeometry(**{k: getattr(geo, k)[c] for k in LedGeometry.__dataclass_fields__})
+
+
+def _led_geometry(renderers: list[AnalyticRenderer], times: Vec, R_wc: Vec, c_w: Vec,
+                  lit_only: bool) -> LedGeometry:
+    """``AnalyticRenderer.led_geometry`` of ``c`` cameras that share a sensor, a camera model
+    and the LED count of their scenes: every field with a leading camera axis; ``R_wc``
+    ``(c, f, 1+s, 3, 3)``, ``c_w`` ``(c, f, 1+s, 3)``."""
+    s = renderers[0].sensor
+    n_f, n_t = times.shape
+    worlds = [r.scene.leds_world(times.ravel()) for r in renderers]
+    n = worlds[0][0].shape[1]
+    pos = np.stack([w[0] for w in worlds]).reshape(-1, n_f, n_t, n, 3)
+    axes = np.stack([w[1] for w in worlds]).reshape(-1, n_f, n_t, n, 3)
+    on = np.stack([w[2] for w in worlds]).reshape(-1, n_f, n_t, n)
+    centres = np.stack([w[3] for w in worlds]).reshape(len(worlds), n_f, n_t, -1, 3)
+    rel = pos - c_w[..., None, :]
+    xyz = rel @ R_wc  # R_wc^T rel, per LED
+    # Sums over the 3 components written out: the same additions as np.sum's, in order,
+    # without a reduction over a short axis.
+    sq = rel * rel
+    dist = np.sqrt(sq[..., 0] + sq[..., 1] + sq[..., 2])
+    dot = axes * rel
+    cos_a = -(dot[..., 0] + dot[..., 1] + dot[..., 2]) / np.maximum(dist, 1e-9)
+    facing = cos_a > 0
+    model = renderers[0].camera.model
+    if lit_only:
+        c_i, f_i, l_i = np.nonzero((on[:, :, 1:] & facing[:, :, 1:]).any(axis=2))
+        uv = np.full(xyz.shape[:-1] + (2,), np.nan)
+        lit = model.project(xyz[c_i, f_i, 1:, l_i].reshape(-1, 3))
+        uv[c_i, f_i, 1:, l_i] = lit.reshape(len(f_i), n_t - 1, 2)
+    else:
+        uv = model.project(xyz.reshape(-1, 3)).reshape(xyz.shape[:-1] + (2,))
+    cone = np.where(facing, np.maximum(cos_a, 0.0) ** s.emission_exponent, 0.0)
+    flux = (s.led_flux * s.exposure_ms / s.subsamples) * cone / np.maximum(dist, 1e-3) ** 2
+    flux = np.where(on & facing & np.isfinite(uv[..., 0]), flux, 0.0)
+    return LedGeometry(pos=pos, xyz=xyz, uv=uv, on=on, facing=facing, cos_a=cos_a, dist=dist, flux=flux,
+                       centres=centres)
+
+
+def _led_sources(renderers: list[AnalyticRenderer], times: Vec, R_wc: Vec, c_w: Vec, truth: bool
+                 ) -> tuple[Sources, list[list[LedTruth] | list[None]]]:
+    """``AnalyticRenderer.led_sources`` of cameras as for ``_led_geometry`` whose scenes also
+    share their occluders: sources with a leading camera axis, truths per camera."""
+    geo = _led_geometry(renderers, times, R_wc, c_w, lit_only=not truth)
+    n_c, n_f, _, n = geo.flux.shape
+    scene = renderers[0].scene
+    # Occluders do not move noticeably within one exposure: test at mid-exposure only.
+    origins = np.repeat(c_w[:, :, 0].reshape(-1, 3), n, axis=0)
+    ends = geo.pos[:, :, 0].reshape(-1, 3)
+    clear = line_of_sight(scene, origins, ends)
+    need = None if truth else (geo.flux[:, :, 1:] > 0).any(axis=2).reshape(n_c * n_f, n)  # only the lit LEDs'
+    clear &= ~occlusion.blocked_by_hubs(c_w[:, :, 0].reshape(-1, 3), geo.pos[:, :, 0].reshape(-1, n, 3),
+                                        geo.centres[:, :, 0].reshape(n_c * n_f, -1, 3), scene.led_table()[0],
+                                        scene.hub_radius, need).reshape(-1)
+    clear = clear.reshape(n_c, n_f, n)
+    flux = geo.flux * clear[:, :, None, :]
+    sources = Sources(uv=np.swapaxes(geo.uv[:, :, 1:], 2, 3), flux=np.swapaxes(flux[:, :, 1:], 2, 3))
+    if not truth:
+        return sources, [[None] * n_f for _ in renderers]
+    visible = clear & geo.facing[:, :, 0] & np.isfinite(geo.uv[:, :, 0, :, 0])
+    truths = [r.led_truths(times, _camera(geo, c), visible[c]) for c, r in enumerate(renderers)]
+    return sources, truths
+
+
+def _batch_radius(sensor: SensorParams, sigma: float, use_halo: bool, brightest: float, streak: float) -> int:
+    """The window (px) of a camera's batch: where the widest component of its brightest source
+    (``brightest`` DN) falls below 0.25 DN, at most 4 sigma + 2, widened by the batch's largest
+    motion within an exposure (``streak`` px)."""
+    reach_sigma = sensor.halo_sigma if use_halo else sigma
+    reach_flux = brightest * (sensor.halo_fraction if use_halo else 1.0)
+    level = max(reach_flux / (2 * np.pi * reach_sigma**2) / 0.25, 1.0)
+    return int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
+                   np.ceil(4 * reach_sigma) + 2) + np.ceil(min(streak, 64.0)))
+
+
+def _deposits(renderers: list[AnalyticRenderer], src: Sources, sigma: float, halo: bool
+              ) -> list[tuple[NDArray[np.int64], Vec] | None]:
+    """``AnalyticRenderer._deposits`` of each camera (sources with a leading camera axis;
+    cameras of one sensor and frame size), each camera's shot noise from its own stream."""
+    s = renderers[0].sensor
+    h, w = renderers[0].height, renderers[0].width
+    total = src.flux.sum(axis=3)  # (c,f,n)
+    cam_of, frame_of, which = np.nonzero(total > 0.5)
+    out: list[tuple[NDArray[np.int64], Vec] | None] = [None] * len(renderers)
+    if len(which) == 0:
+        return out
+    uv = np.nan_to_num(src.uv[cam_of, frame_of, which])  # (k,s,2)
+    flux = src.flux[cam_of, frame_of, which]  # (k,s)
+    use_halo = halo and s.halo_fraction > 0
+    centre = (flux[..., None] * uv).sum(axis=1) / flux.sum(axis=1)[:, None]
+    streak = np.abs(uv - centre[:, None, :]).max(axis=(1, 2))  # motion within the exposure, px
+    bounds = np.searchsorted(cam_of, np.arange(len(renderers) + 1))
+    has = np.nonzero(np.diff(bounds))[0]
+    brightest = total.reshape(len(renderers), -1).max(axis=1)
+    radius = np.zeros(len(renderers), np.int64)
+    for c in has.tolist():
+        radius[c] = _batch_radius(s, sigma, use_halo, brightest[c], streak[bounds[c]:bounds[c + 1]].max())
+    # Each source's own window: the first of a few radii beyond which its PSF provably adds at
+    # most a fifth of a DN, or its camera's batch window if that is smaller. A pixel outside it
+    # gets no more than the pixels the batch's window would have drawn there (below 0.25 DN:
+    # none), so the drawn pixels and their values are the same, at the cost of each source's
+    # own footprint rather than the brightest one's.
+    steps = np.array(_RADIUS_STEPS + (1 << 30,), np.int64)
+    window = np.minimum(_footprint_window(flux.sum(axis=1), streak, sigma, s.halo_sigma if use_halo else None,
+                                          s.halo_fraction if use_halo else 0.0, steps), radius[cam_of])
+    parts = []
+    for r in np.unique(window).tolist():
+        sel = np.nonzero(window == r)[0]
+        parts.append(_patch_pixels(s, sel, uv[sel], flux[sel], centre[sel], r, sigma, use_halo))
+    kk = np.concatenate([q[0] for q in parts])
+    order = np.argsort(kk, kind="stable")  # camera by camera, source by source, in raster order
+    kk, rows, cols, signal = (np.concatenate([q[i] for q in parts])[order] for i in range(4))
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    kk, signal = kk[inside], signal[inside]
+    idx = (frame_of[kk] * h + rows[inside]) * w + cols[inside]
+    cuts = np.searchsorted(kk, bounds)
+    for c in has.tolist():
+        lo, hi = cuts[c], cuts[c + 1]
+        sig = signal[lo:hi]
+        sig = sig + np.sqrt(s.gain * sig) * renderers[c].rng.standard_normal(sig.shape)
+        uniq, inv = np.unique(idx[lo:hi], return_inverse=True)
+        out[c] = uniq, np.bincount(inv, weights=sig)
+    return out
+
+
+def _patch_pixels(s: SensorParams, sel: NDArray[np.int64], uv: Vec, flux: Vec, centre: Vec, radius: int,
+                  sigma: float, halo: bool
+                  ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], Vec]:
+    """The pixels above 0.25 DN of the PSFs of sources ``sel`` (``uv`` ``(k,s,2)``, ``flux``
+    ``(k,s)``, flux-weighted ``centre`` ``(k,2)``) in windows of ``radius`` px about their
+    centres: source (from ``sel``), row, column and DN, source by source in raster order."""
+    size = 2 * radius + 1
+    origin = np.round(centre).astype(np.int64) - radius  # (k,2): column, row
+    o_s = np.broadcast_to(origin[:, None, :], uv.shape)
+    # patch[k] = sum_s flux[k,s] gy[k,s]^T gx[k,s] (separable PSF), core and halo
+    # stacked along s so that one batched matrix product does it.
+    gx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, sigma)  # (k,s,size)
+    gy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, sigma)
+    wy = gy * (flux * (1.0 - s.halo_fraction) if halo else flux)[..., None]
+    if halo:
+        hx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, s.halo_sigma)
+        hy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, s.halo_sigma)
+        wy = np.concatenate([wy, hy * (flux * s.halo_fraction)[..., None]], axis=1)
+        gx = np.concatenate([gx, hx], axis=1)
+    patch = np.matmul(np.swapaxes(wy, 1, 2), gx)  # (k,size,size): rows, columns
+    # Only pixels that receive at least a quarter DN are worth drawing.
+    kk, rr, cc = np.nonzero(patch > 0.25)
+    return sel[kk], origin[kk, 1] + rr, origin[kk, 0] + cc, patch[kk, rr, cc]
+
+
+def _pass_key(r: AnalyticRenderer) -> tuple | None:
+    """What cameras rendered in one pass share (one sensor, camera model and frame size;
+    scenes of as many LEDs on the same vehicles' layout, the same occluders); None for a camera
+    drawn alone (its scene has the sun or glints)."""
+    sc_ = r.scene
+    if sc_.distractors.sun_direction is not None or len(sc_.distractors.glints):
+        return None
+    return (r.sensor, id(r.camera.model), sc_.led_table()[0].tobytes(), sc_.obstacles.cylinders.tobytes(),
+            sc_.obstacles.boxes.tobytes(), sc_.ground_z, sc_.hub_radius)
+
+
+def render_many(renderers: list[AnalyticRenderer], t: ArrayLike, truth: bool = False) -> list[list[Frame]]:
+    """``[r.render_batch(t, sparse=True, truth=truth) for r in renderers]``, the same frames bit
+    for bit, with the geometry, the occlusion and the PSFs of many cameras computed together
+    (in passes of a few MB): every camera of every MAV of a swarm at a control step. Cameras
+    pass together where they share a sensor, a camera model and occluders; a camera whose
+    scene has the sun or glints is rendered alone."""
+    out: list[list[Frame] | None] = [None] * len(renderers)
+    groups: dict[tuple, list[int]] = {}
+    for i, r in enumerate(renderers):
+        key = _pass_key(r)
+        if key is None:
+            out[i] = r.render_batch(t, sparse=True, truth=truth)
+        else:
+            groups.setdefault(key, []).append(i)
+    for members in groups.values():
+        first = renderers[members[0]]
+        times = first.exposure_times(t)
+        n_f, n_t = times.shape
+        per = max(1, _CHUNK_POINTS // max(1, n_f * n_t * first.scene.n_leds))
+        for lo in range(0, len(members), per):
+            rows = members[lo:lo + per]
+            chunk = [renderers[i] for i in rows]
+            poses = [camera_pose(r.scene, r.camera, times.ravel()) for r in chunk]
+            R_wc = np.stack([p[0] for p in poses]).reshape(len(chunk), n_f, n_t, 3, 3)
+            c_w = np.stack([p[1] for p in poses]).reshape(len(chunk), n_f, n_t, 3)
+            bases = [r._bases(R_wc[c]) for c, r in enumerate(chunk)]
+            sources, truths = _led_sources(chunk, times, R_wc, c_w, truth)
+            drawn = _deposits(chunk, sources, first.sensor.psf_sigma, halo=True)
+            for c, (i, r) in enumerate(zip(rows, chunk)):
+                frames = r._sparse_frames(bases[c], [] if drawn[c] is None else [drawn[c]])
+                out[i] = [Frame(image=frames[k], truth=truths[c][k], t=float(times[k, 0]),
+                                camera=r.camera.name) for k in range(n_f)]
+    return out

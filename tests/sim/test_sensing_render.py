@@ -275,3 +275,18 @@ def test_the_scenario_picks_the_rig_of_both_uvdar_sensings():
     assert [c.name for c in Simulation(parse(data), seed=0).sensing.rig] == ["left", "right"]
     data.update(sensing="model")
     assert len(Simulation(parse(data), seed=0).sensing.rig) == 2
+
+
+def test_a_swarm_rendered_in_passes_over_many_cameras_flies_as_camera_by_camera():
+    """Every camera of every MAV rendered together (render_many) or one by one: the same
+    frames, so the same flight, to the bit (an escape with its code switches included)."""
+    spec = yaml.safe_load((BUILTIN_DIR / "four-uvdar-one-nocomm.yaml").read_text())
+    spec.update(duration=5.0, sensing="render", seed=4)
+    spec["predator"].update(start=[14.0, 8.0, 5.0], start_time=0.0)  # the escape within the run
+    logs = []
+    for batched in (True, False):
+        sim = Simulation(parse(spec))
+        sim.sensing.batched = batched
+        logs.append(sim.run().log)
+    np.testing.assert_array_equal(logs[0].position, logs[1].position)
+    assert (logs[0].mode != 0).any()  # the escape ran

@@ -261,3 +261,37 @@ def test_frames_without_truth_and_with_leds_placed_within_a_swarm_are_the_same_f
     with pytest.raises(ValueError, match="within"):
         sc.Scene(observer=alone.observer, rig=alone.rig, targets=alone.targets[:2], codebook=alone.codebook,
                  within=(within.within[0], np.array([2, 1])))
+
+
+@pytest.mark.parametrize("chunk", [1 << 18, 2000])
+def test_many_cameras_in_one_pass_render_the_frames_each_renders_alone(monkeypatch, chunk):
+    """render_many (every camera of every MAV of a swarm at a control step, in passes over
+    many cameras) gives each camera the frames it renders alone, bit for bit, truth too;
+    cameras that cannot share a pass (here one with glints) are rendered alone."""
+    monkeypatch.setattr(analytic, "_CHUNK_POINTS", chunk)  # 2000: a pass per camera or two
+    scene = _swarm_scene(within=True)
+    parent = scene.within[0]
+    observers = []
+    for i in range(3):  # three members of the swarm, each seeing the others
+        seen = np.array([j for j in range(len(parent.targets)) if j != i])
+        observers.append(sc.Scene(observer=parent.targets[i].trajectory, rig=parent.rig,
+                                  codebook=parent.codebook, targets=tuple(parent.targets[j] for j in seen),
+                                  within=(parent, seen)))
+    glints = sc.Distractors(glints=np.array([[3.0, 2.0, 3.5, 4e3]]))
+    observers.append(dataclasses.replace(observers[0], distractors=glints))
+    times = np.arange(6) / 60.0 + 0.4
+    made = lambda: [AnalyticRenderer(o, cam, SensorParams(), seed=10 * i + k)  # noqa: E731
+                    for i, o in enumerate(observers) for k, cam in enumerate(o.rig.cameras)]
+    for truth in (False, True):
+        together = analytic.render_many(made(), times, truth=truth)
+        alone = [r.render_batch(times, sparse=True, truth=truth) for r in made()]
+        for a, b in zip(together, alone):
+            for fa, fb in zip(a, b):
+                np.testing.assert_array_equal(fa.image.dense(), fb.image.dense())
+                assert (fa.truth is None) == (fb.truth is None) == (not truth)
+                if truth:
+                    np.testing.assert_array_equal(fa.truth.uv, fb.truth.uv)
+                    np.testing.assert_array_equal(fa.truth.visible, fb.truth.visible)
+    assert sum(len(f.image.rows) for fs in together for f in fs) > 100
+    keys = {analytic._pass_key(r) for r in made()}
+    assert keys == {None, analytic._pass_key(made()[0])}  # one pass for the plain scenes, the glints alone
