@@ -490,7 +490,7 @@ class AnalyticRenderer:
 # that each camera's frames are those it renders alone, bit for bit. ``render_batch`` itself
 # is the pass over one camera.
 
-_CHUNK_POINTS = 1 << 18  # LED instants per pass over many cameras (a few MB per array)
+_CHUNK_POINTS = 1 << 16  # LED instants per pass over many cameras (about 1.5 MB per array: in cache)
 
 
 def _camera(geo: LedGeometry, c: int) -> LedGeometry:
