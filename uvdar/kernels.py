@@ -284,6 +284,42 @@ def apply_matches(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], intensit
 
 
 @njit(cache=True)
+def light_blended(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], intensity: Vec,
+                  hits: NDArray[np.int64], bits: NDArray[np.int8], frame: int, col: int, blobs: Vec,
+                  blob_area: Vec, blob_intensity: Vec, matched: NDArray[np.bool_], rows: NDArray[np.int64],
+                  cols: NDArray[np.int64], before: Vec, margin: float, ratio: float, use_ratio: bool) -> None:
+    """``MarkerTracker._light_blended`` in place: each track left dark at ``frame`` whose
+    prediction lies within a matched marker (its radius sqrt(area / pi) plus ``margin``) at
+    least ``1 / ratio`` as bright as the track (with ``use_ratio``) is lit on its predicted
+    path (bit of column ``col`` on); each track matched (``rows[k]`` to marker ``cols[k]``) to
+    such a blend gets its intensity ``before`` the frame back."""
+    m = len(blobs)
+    blend = np.zeros(m, dtype=np.bool_)
+    for i in range(len(last_seen)):
+        if last_seen[i] == frame:
+            continue
+        dt = float(frame - last_seen[i])
+        pu, pv = uv[i, 0] + velocity[i, 0] * dt, uv[i, 1] + velocity[i, 1] * dt
+        inside = False
+        for j in range(m):
+            if not matched[j]:
+                continue
+            du, dv = pu - blobs[j, 0], pv - blobs[j, 1]
+            if np.sqrt(du * du + dv * dv) <= np.sqrt(blob_area[j] / np.pi) + margin and (
+                    not use_ratio or blob_intensity[j] * ratio >= intensity[i]):
+                inside = True
+                blend[j] = True
+        if inside:
+            uv[i, 0], uv[i, 1] = pu, pv
+            last_seen[i] = frame
+            bits[i, col] = 1
+            hits[i] += 1
+    for k in range(len(rows)):
+        if blend[cols[k]]:
+            intensity[rows[k]] = before[rows[k]]
+
+
+@njit(cache=True)
 def pair_matrix(rows: NDArray[np.int64], cols: NDArray[np.int64], dist: Vec, n: int, m: int,
                 absent: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec]:
     """The tracks and markers of the pairs, and their cost matrix (``absent`` where no pair)."""
@@ -427,6 +463,8 @@ def warm_up() -> None:
     pair_matrix(rows, cols, dist, 2, 2, 1e6)
     apply_matches(uv.copy(), uv.copy(), i1.copy(), np.ones(2), np.ones(2), i1.copy(),
                   np.zeros((2, 4), np.int8), i1, i1, uv, np.ones(2), 2, 1, 0.6, 0.3, 0.3)
+    light_blended(uv.copy(), uv.copy(), i1.copy(), np.ones(2), i1.copy(), np.zeros((2, 4), np.int8), 2, 1, uv,
+                  np.ones(2), np.ones(2), np.ones(2, dtype=np.bool_), i1, i1, np.ones(2), 2.0, 2.0, True)
     group_starts(i1)
     group_mode(i1, i1 * 2)
     blocks = np.zeros((1, 4, 4), np.uint8)

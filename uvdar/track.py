@@ -203,29 +203,12 @@ class MarkerTracker:
         (``TrackerParams.blend_margin``) not too dim to hold their spot (``intensity_ratio``);
         they keep their predicted path, and the track matched to a blend keeps its intensity
         (``before`` the frame): the blend's is several spots' (its range bound, its gate)."""
-        dark = np.nonzero(self.last_seen != frame)[0]
-        if not len(dark):
-            return
-        lit = np.nonzero(matched)[0]
-        dt = (frame - self.last_seen[dark]).astype(np.float64)
-        pred = self.uv[dark] + self.velocity[dark] * dt[:, None]
-        radius = np.sqrt(np.asarray(blobs.area[lit], dtype=np.float64) / np.pi) + self.params.blend_margin
-        d = pred[:, None, :] - blobs.uv[lit][None, :, :]
-        inside = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]) <= radius[None, :]
-        if self.params.intensity_ratio is not None:  # a blend holds the track's spot: as bright at least
-            bright = np.asarray(blobs.intensity, dtype=np.float64)[lit]
-            inside &= bright[None, :] * self.params.intensity_ratio >= self.intensity[dark][:, None]
-        blended = lit[inside.any(axis=0)]
-        inside = inside.any(axis=1)
-        rows = dark[inside]
-        is_blend = np.zeros(len(blobs), dtype=bool)
-        is_blend[blended] = True
-        owner = r[is_blend[c]]
-        self.intensity[owner] = before[owner]
-        self.uv[rows] = pred[inside]
-        self.last_seen[rows] = frame
-        self.bits[rows, col] = 1
-        self.hits[rows] += 1
+        ratio = self.params.intensity_ratio
+        kernels.light_blended(self.uv, self.velocity, self.last_seen, self.intensity, self.hits, self.bits,
+                              frame, col, blobs.uv, np.asarray(blobs.area, dtype=np.float64),
+                              np.asarray(blobs.intensity, dtype=np.float64), matched, r, c, before,
+                              float(self.params.blend_margin), 0.0 if ratio is None else float(ratio),
+                              ratio is not None)
 
     def _keep(self, rows: NDArray[np.bool_]) -> None:
         for name in _FIELDS:
