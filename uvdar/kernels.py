@@ -458,7 +458,7 @@ def warm_up() -> None:
     glare(uv, np.ones(2), i1 + 20, 16, 2.0, 0.15)
     noise_sigma(img, 1, 2)
     positions(np.eye(3)[:2].copy(), i1 * 2, np.ones(4), np.ones(4), 3, 8.0, 6.0, 0.003, 0.004)
-    best_codes(np.zeros((1, 4)), i1[:1], 2, 2, 1, 1, i1[:1] - 1)
+    best_codes(np.zeros((1, 4), np.float32), i1[:1], 2, 2, 1, 1, i1[:1] - 1)
     rows, cols, dist, _ = gated_pairs(uv, uv.copy(), i1.copy(), 1, uv.copy(), np.full(2, 8.0))
     pair_matrix(rows, cols, dist, 2, 2, 1e6)
     apply_matches(uv.copy(), uv.copy(), i1.copy(), np.ones(2), np.ones(2), i1.copy(),

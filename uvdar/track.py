@@ -25,7 +25,9 @@ from uvdar.markers import CodeSet
 Vec = NDArray[np.float64]
 
 UNKNOWN = -1  # the bit of a frame the input lost
-_SIGN = np.array([0.0, -1.0, 1.0])  # UNKNOWN, 0, 1 (indexed by bit + 1) as matched
+# UNKNOWN, 0, 1 (indexed by bit + 1) as matched. Scores are sums of a window's +-1 and 0: small
+# integers, exact in float32, whose products run twice as fast as float64's.
+_SIGN = np.array([0.0, -1.0, 1.0], dtype=np.float32)
 
 
 @dataclass
@@ -303,7 +305,7 @@ class SequenceMatcher(_ListsMatcher):
         table = np.stack([np.asarray(b, float) * 2 - 1 for b in codes.bits])  # (codes, L) in {-1, +1}
         self.min_age = self.length
         self.codes, self._phases = len(codes.bits), len(phases)
-        self._templates = table[:, frame_bit].reshape(-1, self.length)  # (codes * phases, W)
+        self._templates = table[:, frame_bit].reshape(-1, self.length).astype(np.float32)  # (codes*phases, W)
 
     def match_windows(self, windows: NDArray[np.int8], ready: NDArray[np.bool_],
                       prior: NDArray[np.int64] | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
