@@ -151,6 +151,25 @@ def fuse_rig(estimates: dict[str, TargetEstimates], rig) -> TargetEstimates:
                            range_max=np.asarray(bounds, dtype=np.float64).reshape(n))
 
 
+_NONE = -(1 << 62)  # no target, no label (labels and targets are far from it)
+
+
+@dataclass(frozen=True, eq=False)
+class _Tracks:
+    """The decoder's bookkeeping of each track, one row per tracker row (``kernels.track_names``)."""
+
+    ids: NDArray[np.int64]  # the tracker's track ids (ascending: it appends new ones, keeps the order)
+    origin: NDArray[np.int64]  # the last unshared target the track showed (_NONE: none)
+    run_target: NDArray[np.int64]  # the target of its current run of frames (_NONE: none)
+    run: NDArray[np.int64]  # frames in that run
+    label: NDArray[np.int64]  # its instance label while it shows a shared code (_NONE: none)
+
+    @staticmethod
+    def empty() -> _Tracks:
+        z = np.zeros(0, dtype=np.int64)
+        return _Tracks(z, z, z, z, z)
+
+
 class UvdarDecoder:
     """Decodes the frames of one camera, in order of time.
 
@@ -199,9 +218,11 @@ class UvdarDecoder:
         self._detect = self.params.detect_params()
         self._bearings = bearing_table(camera)
         self._bearing_std = 0.7 / max(camera.width, 1) * np.pi  # ~0.7 px of a 180 deg fisheye
-        self._origin: dict[int, int] = {}  # track id -> the last unshared target it showed
-        self._streak: dict[int, tuple[int, int]] = {}  # track id -> (target, frames in a row)
-        self._label: dict[int, int] = {}  # track id -> instance label while it shows a shared code
+        # Per track, in the tracker's rows at the last frame followed: the last unshared target it
+        # showed, the target of its current run of frames and its length, its instance label
+        # while it shows a shared code.
+        self._tracks = _Tracks.empty()
+        self._shared = np.asarray(self.params.shared_targets, dtype=np.int64)
         self._fresh = 0
         self._codes = np.zeros(0, dtype=np.int64)  # the code each track shows now (-1: none)
         self._groups: tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]] = (
@@ -241,14 +262,14 @@ class UvdarDecoder:
         """Instance labels of the tracks ``members`` (rows of the tracker) showing one shared
         code; ``pred`` (n,2): every track's predicted pixel."""
         ids = self.tracker.ids
+        tracks = self._tracks
         labels: dict[int, int] = {}
         fresh = []
         for i in members.tolist():
-            tid = int(ids[i])
-            if tid in self._label:
-                labels[i] = self._label[tid]
-            elif tid in self._origin:
-                labels[i] = self._origin[tid]
+            if tracks.label[i] != _NONE:
+                labels[i] = int(tracks.label[i])
+            elif tracks.origin[i] != _NONE:
+                labels[i] = int(tracks.origin[i])
             else:
                 fresh.append(i)
         for i in sorted(fresh, key=lambda i: ids[i]):
@@ -260,7 +281,7 @@ class UvdarDecoder:
                 self._fresh += 1
                 labels[i] = -self._fresh
         for i, label in labels.items():
-            self._label[int(ids[i])] = label
+            tracks.label[i] = label
         return [labels[i] for i in members.tolist()]
 
     def process(self, image: NDArray[np.uint8] | SparseFrame, frame: int, t: float) -> TargetEstimates:
@@ -304,39 +325,31 @@ class UvdarDecoder:
 
     def _shared_groups(self, sel: NDArray[np.int64], target: NDArray[np.int64], shared: set[int]
                        ) -> tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]]:
-        """``_follow``'s groups with the instance bookkeeping of shared codes."""
+        """``_follow``'s groups with the instance bookkeeping of shared codes. Only a code read
+        for a while names a marker's vehicle (``origin_frames``): a marker whose code is changing
+        matches other codes for a frame or two (``keep_names``: it stays with its vehicle)."""
+        t = self._tracks
         ids = self.tracker.ids
-        live = set(ids.tolist())
-        self._origin = {k: v for k, v in self._origin.items() if k in live}
-        self._streak = {k: v for k, v in self._streak.items() if k in live}
-        self._label = {k: v for k, v in self._label.items() if k in live}
-        by_target: dict[int, list[int]] = {}
-        keep = self.params.keep_names
-        for i, tgt in zip(sel.tolist(), target.tolist()):
-            if tgt not in shared:
-                # Only a code read for a while names the marker's vehicle: a marker
-                # whose code is changing matches other codes for a frame or two.
-                tid = int(ids[i])
-                last, run = self._streak.get(tid, (tgt, 0))
-                run = run + 1 if last == tgt else 1
-                self._streak[tid] = (tgt, run)
-                if run >= self.params.origin_frames:
-                    self._origin[tid] = tgt
-                    self._label.pop(tid, None)
-                if keep and self._origin.get(tid, tgt) != tgt:
-                    continue  # another vehicle's marker in a change of code (keep_names)
-            by_target.setdefault(tgt, []).append(i)
-        pred = self.tracker.predict(self.clock.slot)
-        groups: dict[tuple[int, int], list[int]] = {}
-        for tgt, members in by_target.items():
-            rows = np.asarray(members, dtype=np.int64)
-            labels = self._instances(rows, pred) if tgt in shared else [tgt] * len(members)
-            for i, label in zip(members, labels):
-                groups.setdefault((tgt, label), []).append(i)
-        keys = sorted(groups)
-        rows = np.array([i for key in keys for i in groups[key]], dtype=np.int64)
-        starts = np.cumsum([0] + [len(groups[key]) for key in keys]).astype(np.int64)
-        return keys, rows, starts
+        origin, run_target, run, label, is_shared, keep = kernels.track_names(
+            t.ids, t.origin, t.run_target, t.run, t.label, ids, sel, target, self._shared,
+            self.params.origin_frames, self.params.keep_names, _NONE)
+        self._tracks = _Tracks(ids.copy(), origin, run_target, run, label)
+        instance = target.copy()  # an unshared code's instance is its target
+        if is_shared.any():
+            pred = self.tracker.predict(self.clock.slot)
+            codes = target[is_shared]
+            for code in codes[np.sort(np.unique(codes, return_index=True)[1])].tolist():  # as they come
+                at = np.nonzero(is_shared & (target == code))[0]
+                instance[at] = self._instances(sel[at], pred)
+        rows, target, instance = sel[keep], target[keep], instance[keep]
+        # By (target, instance), each group in the order of sel (instances fit in 32 bits).
+        order = np.argsort((target << 32) + (instance + (1 << 31)), kind="stable")
+        rows, target, instance = rows[order], target[order], instance[order]
+        new = np.ones(len(rows), dtype=bool)
+        new[1:] = (target[1:] != target[:-1]) | (instance[1:] != instance[:-1])
+        first = np.nonzero(new)[0]
+        keys = list(zip(target[first].tolist(), instance[first].tolist()))
+        return keys, rows, np.append(first, len(rows)).astype(np.int64)
 
     def _estimate(self, frame: int, t: float) -> TargetEstimates:
         """Position, covariance and range bound of each (target, instance) of the last frame

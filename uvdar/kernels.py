@@ -320,6 +320,52 @@ def light_blended(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], intensit
 
 
 @njit(cache=True)
+def track_names(prev_ids: NDArray[np.int64], prev_origin: NDArray[np.int64],
+                prev_run_target: NDArray[np.int64], prev_run: NDArray[np.int64], prev_label: NDArray[np.int64],
+                ids: NDArray[np.int64], sel: NDArray[np.int64], target: NDArray[np.int64],
+                shared: NDArray[np.int64], origin_frames: int, keep_names: bool, none: int
+                ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                           NDArray[np.bool_], NDArray[np.bool_]]:
+    """The decoder's bookkeeping of each track (``UvdarDecoder._shared_groups``) carried from the
+    tracks ``prev_ids`` to the tracks ``ids`` (both ascending; new ones start with ``none``) and
+    updated by this frame's identified tracks ``sel`` showing ``target``: a track's run of
+    frames on one unshared target, its origin once the run reaches ``origin_frames`` (and its
+    instance label cleared). Returns the origin, run target, run and label per track, which of
+    ``sel`` show a ``shared`` target, and which of ``sel`` keep their place (with ``keep_names``,
+    a track known as one vehicle's that shows another's code does not)."""
+    n = len(ids)
+    origin = np.full(n, none, dtype=np.int64)
+    run_target = np.full(n, none, dtype=np.int64)
+    run = np.zeros(n, dtype=np.int64)
+    label = np.full(n, none, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        while k < len(prev_ids) and prev_ids[k] < ids[i]:
+            k += 1
+        if k < len(prev_ids) and prev_ids[k] == ids[i]:
+            origin[i], run_target[i] = prev_origin[k], prev_run_target[k]
+            run[i], label[i] = prev_run[k], prev_label[k]
+    is_shared = np.zeros(len(sel), dtype=np.bool_)
+    keep = np.ones(len(sel), dtype=np.bool_)
+    for q in range(len(sel)):
+        tgt = target[q]
+        for s in shared:
+            if tgt == s:
+                is_shared[q] = True
+        if is_shared[q]:
+            continue
+        i = sel[q]
+        run[i] = run[i] + 1 if run_target[i] == tgt else 1
+        run_target[i] = tgt
+        if run[i] >= origin_frames:
+            origin[i] = tgt
+            label[i] = none
+        if keep_names and origin[i] != none and origin[i] != tgt:
+            keep[q] = False
+    return origin, run_target, run, label, is_shared, keep
+
+
+@njit(cache=True)
 def pair_matrix(rows: NDArray[np.int64], cols: NDArray[np.int64], dist: Vec, n: int, m: int,
                 absent: float) -> tuple[NDArray[np.int64], NDArray[np.int64], Vec]:
     """The tracks and markers of the pairs, and their cost matrix (``absent`` where no pair)."""
@@ -465,6 +511,7 @@ def warm_up() -> None:
                   np.zeros((2, 4), np.int8), i1, i1, uv, np.ones(2), 2, 1, 0.6, 0.3, 0.3)
     light_blended(uv.copy(), uv.copy(), i1.copy(), np.ones(2), i1.copy(), np.zeros((2, 4), np.int8), 2, 1, uv,
                   np.ones(2), np.ones(2), np.ones(2, dtype=np.bool_), i1, i1, np.ones(2), 2.0, 2.0, True)
+    track_names(i1, i1, i1, i1, i1, i1, i1, i1, i1[:1], 3, True, -(1 << 62))
     group_starts(i1)
     group_mode(i1, i1 * 2)
     blocks = np.zeros((1, 4, 4), np.uint8)
