@@ -321,9 +321,10 @@ def light_blended(uv: Vec, velocity: Vec, last_seen: NDArray[np.int64], intensit
 
 @njit(cache=True)
 def track_names(prev_ids: NDArray[np.int64], prev_origin: NDArray[np.int64],
-                prev_run_target: NDArray[np.int64], prev_run: NDArray[np.int64], prev_label: NDArray[np.int64],
-                ids: NDArray[np.int64], sel: NDArray[np.int64], target: NDArray[np.int64],
-                shared: NDArray[np.int64], origin_frames: int, keep_names: bool, none: int
+                prev_run_target: NDArray[np.int64], prev_run: NDArray[np.int64],
+                prev_label: NDArray[np.int64], ids: NDArray[np.int64], sel: NDArray[np.int64],
+                target: NDArray[np.int64], shared: NDArray[np.int64], origin_frames: int, keep_names: bool,
+                none: int
                 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                            NDArray[np.bool_], NDArray[np.bool_]]:
     """The decoder's bookkeeping of each track (``UvdarDecoder._shared_groups``) carried from the
