@@ -24,9 +24,8 @@ import cv2
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import erf, erfc
 
-from synth_data import occlusion
+from synth_data import occlusion, psf
 from synth_data.core import Frame, LedTruth
 from synth_data.scene import Scene
 from uvdar.camera import MountedCamera
@@ -201,35 +200,6 @@ def line_of_sight(scene: Scene, origins: Vec, ends: Vec) -> NDArray[np.bool_]:
     return ~blocked
 
 
-def _pixel_gaussian(centre: Vec, start: NDArray[np.int64], size: int, sigma: float) -> Vec:
-    """Pixel-integrated 1D Gaussian ``(..., size)`` of unit mass centred at ``centre`` (...)."""
-    edges = start[..., None] + np.arange(size + 1) - 0.5 - centre[..., None]
-    cdf = erf(edges / (np.sqrt(2.0) * sigma))
-    return 0.5 * (cdf[..., 1:] - cdf[..., :-1])
-
-
-_RADIUS_STEPS = (2, 3, 4, 6, 9)  # px, the windows a source's PSF is drawn in (and the batch's)
-
-
-def _footprint_window(total: Vec, streak: Vec, sigma: float, halo_sigma: float | None, halo_fraction: float,
-                      steps: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Per source ``(k,)`` of ``total`` DN whose sub-sample positions lie within ``streak`` px
-    of its flux-weighted centre: the first of the radii ``steps`` (px, increasing; the last
-    is taken where none holds) such that every pixel more than that many px (in either axis)
-    from the rounded centre receives at most 0.2 DN. There, in that axis, each sub-sample's
-    Gaussian is at least ``r - streak`` px from the pixel's edge: the pixel gets at most its
-    tail beyond that, times the largest share one pixel takes in the other axis
-    (``erf(1 / (2 sqrt 2 sigma))``)."""
-    gap = np.maximum(steps[None, :-1] - streak[:, None], 0.0)  # (k, steps - 1)
-    bound = ((1.0 - halo_fraction) * erf(0.5 / (np.sqrt(2.0) * sigma))
-             * 0.5 * erfc(gap / (np.sqrt(2.0) * sigma)))
-    if halo_sigma is not None:
-        bound = bound + halo_fraction * erf(0.5 / (np.sqrt(2.0) * halo_sigma)) * 0.5 * erfc(
-            gap / (np.sqrt(2.0) * halo_sigma))
-    ok = np.concatenate([total[:, None] * bound <= 0.2, np.ones((len(total), 1), bool)], axis=1)
-    return steps[np.argmax(ok, axis=1)]
-
-
 class AnalyticRenderer:
     """Renders a scene into the frames of one rig camera, fast enough for closed loops."""
 
@@ -358,7 +328,7 @@ class AnalyticRenderer:
             d = self.scene.distractors
             sigma = d.sun_radius_px / 2.0
             r = int(np.ceil(4 * sigma)) + 2
-            g = _pixel_gaussian(np.zeros(1), np.array([-r]), 2 * r + 1, sigma)[0]
+            g = psf.pixel_gaussian(np.zeros(1), np.array([-r]), 2 * r + 1, sigma)[0]
             sprite = np.outer(g, g) * d.sun_flux * self.sensor.exposure_ms
             self._sun = np.clip(np.round(sprite), 0, 255).astype(np.uint8)
         return self._sun
@@ -383,7 +353,8 @@ class AnalyticRenderer:
     def _deposits(self, src: Sources, sigma: float, halo: bool) -> tuple[NDArray[np.int64], Vec] | None:
         """What the sources' PSFs (with shot noise) add to the frames: flat pixel indices
         ``f * h * w + row * w + column`` (sorted, unique) and the DN each receives; None if nothing."""
-        return _deposits([self], Sources(uv=src.uv[None], flux=src.flux[None]), sigma, halo)[0]
+        return psf.deposits(self.sensor, src.uv[None], src.flux[None], sigma, halo, (self.height, self.width),
+                            [self.rng])[0]
 
     def _splat(self, images: NDArray[np.uint8], src: Sources, sigma: float, halo: bool) -> None:
         """Add the sources' PSFs (and shot noise) into the ``(f,h,w)`` images in place."""
@@ -560,92 +531,6 @@ def _led_sources(renderers: list[AnalyticRenderer], times: Vec, R_wc: Vec, c_w: 
     return sources, truths
 
 
-def _batch_radius(sensor: SensorParams, sigma: float, use_halo: bool, brightest: float, streak: float) -> int:
-    """The window (px) of a camera's batch: where the widest component of its brightest source
-    (``brightest`` DN) falls below 0.25 DN, at most 4 sigma + 2, widened by the batch's largest
-    motion within an exposure (``streak`` px)."""
-    reach_sigma = sensor.halo_sigma if use_halo else sigma
-    reach_flux = brightest * (sensor.halo_fraction if use_halo else 1.0)
-    level = max(reach_flux / (2 * np.pi * reach_sigma**2) / 0.25, 1.0)
-    return int(min(np.ceil(reach_sigma * np.sqrt(2 * np.log(level))) + 1,
-                   np.ceil(4 * reach_sigma) + 2) + np.ceil(min(streak, 64.0)))
-
-
-def _deposits(renderers: list[AnalyticRenderer], src: Sources, sigma: float, halo: bool
-              ) -> list[tuple[NDArray[np.int64], Vec] | None]:
-    """``AnalyticRenderer._deposits`` of each camera (sources with a leading camera axis;
-    cameras of one sensor and frame size), each camera's shot noise from its own stream."""
-    s = renderers[0].sensor
-    h, w = renderers[0].height, renderers[0].width
-    total = src.flux.sum(axis=3)  # (c,f,n)
-    cam_of, frame_of, which = np.nonzero(total > 0.5)
-    out: list[tuple[NDArray[np.int64], Vec] | None] = [None] * len(renderers)
-    if len(which) == 0:
-        return out
-    uv = np.nan_to_num(src.uv[cam_of, frame_of, which])  # (k,s,2)
-    flux = src.flux[cam_of, frame_of, which]  # (k,s)
-    use_halo = halo and s.halo_fraction > 0
-    centre = (flux[..., None] * uv).sum(axis=1) / flux.sum(axis=1)[:, None]
-    streak = np.abs(uv - centre[:, None, :]).max(axis=(1, 2))  # motion within the exposure, px
-    bounds = np.searchsorted(cam_of, np.arange(len(renderers) + 1))
-    has = np.nonzero(np.diff(bounds))[0]
-    brightest = total.reshape(len(renderers), -1).max(axis=1)
-    radius = np.zeros(len(renderers), np.int64)
-    for c in has.tolist():
-        radius[c] = _batch_radius(s, sigma, use_halo, brightest[c], streak[bounds[c]:bounds[c + 1]].max())
-    # Each source's own window: the first of a few radii beyond which its PSF provably adds at
-    # most a fifth of a DN, or its camera's batch window if that is smaller. A pixel outside it
-    # gets no more than the pixels the batch's window would have drawn there (below 0.25 DN:
-    # none), so the drawn pixels and their values are the same, at the cost of each source's
-    # own footprint rather than the brightest one's.
-    steps = np.array(_RADIUS_STEPS + (1 << 30,), np.int64)
-    window = np.minimum(_footprint_window(flux.sum(axis=1), streak, sigma, s.halo_sigma if use_halo else None,
-                                          s.halo_fraction if use_halo else 0.0, steps), radius[cam_of])
-    parts = []
-    for r in np.unique(window).tolist():
-        sel = np.nonzero(window == r)[0]
-        parts.append(_patch_pixels(s, sel, uv[sel], flux[sel], centre[sel], r, sigma, use_halo))
-    kk = np.concatenate([q[0] for q in parts])
-    order = np.argsort(kk, kind="stable")  # camera by camera, source by source, in raster order
-    kk, rows, cols, signal = (np.concatenate([q[i] for q in parts])[order] for i in range(4))
-    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-    kk, signal = kk[inside], signal[inside]
-    idx = (frame_of[kk] * h + rows[inside]) * w + cols[inside]
-    cuts = np.searchsorted(kk, bounds)
-    for c in has.tolist():
-        lo, hi = cuts[c], cuts[c + 1]
-        sig = signal[lo:hi]
-        sig = sig + np.sqrt(s.gain * sig) * renderers[c].rng.standard_normal(sig.shape)
-        uniq, inv = np.unique(idx[lo:hi], return_inverse=True)
-        out[c] = uniq, np.bincount(inv, weights=sig)
-    return out
-
-
-def _patch_pixels(s: SensorParams, sel: NDArray[np.int64], uv: Vec, flux: Vec, centre: Vec, radius: int,
-                  sigma: float, halo: bool
-                  ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], Vec]:
-    """The pixels above 0.25 DN of the PSFs of sources ``sel`` (``uv`` ``(k,s,2)``, ``flux``
-    ``(k,s)``, flux-weighted ``centre`` ``(k,2)``) in windows of ``radius`` px about their
-    centres: source (from ``sel``), row, column and DN, source by source in raster order."""
-    size = 2 * radius + 1
-    origin = np.round(centre).astype(np.int64) - radius  # (k,2): column, row
-    o_s = np.broadcast_to(origin[:, None, :], uv.shape)
-    # patch[k] = sum_s flux[k,s] gy[k,s]^T gx[k,s] (separable PSF), core and halo
-    # stacked along s so that one batched matrix product does it.
-    gx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, sigma)  # (k,s,size)
-    gy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, sigma)
-    wy = gy * (flux * (1.0 - s.halo_fraction) if halo else flux)[..., None]
-    if halo:
-        hx = _pixel_gaussian(uv[..., 0], o_s[..., 0], size, s.halo_sigma)
-        hy = _pixel_gaussian(uv[..., 1], o_s[..., 1], size, s.halo_sigma)
-        wy = np.concatenate([wy, hy * (flux * s.halo_fraction)[..., None]], axis=1)
-        gx = np.concatenate([gx, hx], axis=1)
-    patch = np.matmul(np.swapaxes(wy, 1, 2), gx)  # (k,size,size): rows, columns
-    # Only pixels that receive at least a quarter DN are worth drawing.
-    kk, rr, cc = np.nonzero(patch > 0.25)
-    return sel[kk], origin[kk, 1] + rr, origin[kk, 0] + cc, patch[kk, rr, cc]
-
-
 def _pass_key(r: AnalyticRenderer) -> tuple | None:
     """What cameras rendered in one pass share (one sensor, camera model and frame size;
     scenes of as many LEDs on the same vehicles' layout, the same occluders); None for a camera
@@ -684,7 +569,8 @@ def render_many(renderers: list[AnalyticRenderer], t: ArrayLike, truth: bool = F
             c_w = np.stack([p[1] for p in poses]).reshape(len(chunk), n_f, n_t, 3)
             bases = [r._bases(R_wc[c]) for c, r in enumerate(chunk)]
             sources, truths = _led_sources(chunk, times, R_wc, c_w, truth)
-            drawn = _deposits(chunk, sources, first.sensor.psf_sigma, halo=True)
+            drawn = psf.deposits(first.sensor, sources.uv, sources.flux, first.sensor.psf_sigma, True,
+                                 (first.height, first.width), [r.rng for r in chunk])
             for c, (i, r) in enumerate(zip(rows, chunk)):
                 frames = r._sparse_frames(bases[c], [] if drawn[c] is None else [drawn[c]])
                 out[i] = [Frame(image=frames[k], truth=truths[c][k], t=float(times[k, 0]),

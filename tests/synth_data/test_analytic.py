@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from synth_data import analytic
+from synth_data import analytic, psf
 from synth_data import scene as sc
 from synth_data.analytic import AnalyticRenderer, SensorParams
 from synth_data.scenario import load_scenario
@@ -236,7 +236,7 @@ def test_each_source_in_its_own_window_draws_the_pixels_of_the_batch_window(monk
     for cam in scene.rig.cameras:
         own = AnalyticRenderer(scene, cam, SensorParams(), seed=5).render_batch(times)
         with monkeypatch.context() as m:
-            m.setattr(analytic, "_RADIUS_STEPS", ())  # every LED in the batch's window
+            m.setattr(psf, "RADIUS_STEPS", ())  # every LED in the batch's window
             batch = AnalyticRenderer(scene, cam, SensorParams(), seed=5).render_batch(times)
         for a, b in zip(own, batch):
             np.testing.assert_array_equal(a.image, b.image)
