@@ -545,7 +545,7 @@ def _pass_key(r: AnalyticRenderer) -> tuple | None:
 def render_many(renderers: list[AnalyticRenderer], t: ArrayLike, truth: bool = False) -> list[list[Frame]]:
     """``[r.render_batch(t, sparse=True, truth=truth) for r in renderers]``, the same frames bit
     for bit, with the geometry, the occlusion and the PSFs of many cameras computed together
-    (in passes of a few MB): every camera of every MAV of a swarm at a control step. Cameras
+    (in passes whose arrays stay in cache): every camera of every MAV of a swarm at a step. Cameras
     pass together where they share a sensor, a camera model and occluders; a camera whose
     scene has the sun or glints is rendered alone."""
     out: list[list[Frame] | None] = [None] * len(renderers)
