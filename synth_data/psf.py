@@ -10,16 +10,21 @@ source's own footprint. Pixels ``(u, v)`` = (column, row), centres at integers; 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erf, erfc
 
-if TYPE_CHECKING:
-    from synth_data.analytic import SensorParams
-
 Vec = NDArray[np.float64]
+
+
+class SensorParams(Protocol):
+    """What the PSF reads of a sensor (``synth_data.analytic.SensorParams`` has it)."""
+
+    halo_sigma: float  # px, blooming halo
+    halo_fraction: float  # of the flux in the halo
+    gain: float  # DN per electron: shot-noise variance = gain x signal
 
 
 def pixel_gaussian(centre: Vec, start: NDArray[np.int64], size: int, sigma: float) -> Vec:
