@@ -259,12 +259,13 @@ class UvdarRenderSensing(UvdarModelSensing):
         else:
             rendered = [r.render_batch(frame_times, sparse=self.sparse, truth=False) for r in cameras]
         self.timing["render_s"] += time.perf_counter() - t0
+        per_mav = len(self.rig.cameras)
         for i in range(n):
             latest = {}
-            for k, (cam, decoder) in enumerate(zip(self.rig, self.decoders[i])):
+            mine = rendered[i * per_mav:(i + 1) * per_mav]  # this MAV's cameras, in the rig's order
+            for cam, decoder, frames in zip(self.rig, self.decoders[i], mine):
                 est = None
                 t1 = time.perf_counter()
-                frames = rendered[i * len(self.rig.cameras) + k]
                 for f in frames[:-1]:  # only the last frame's estimates reach the controller
                     decoder.update(f.image, int(round(f.t * FPS)), f.t)
                 if frames:

@@ -200,6 +200,18 @@ def line_of_sight(scene: Scene, origins: Vec, ends: Vec) -> NDArray[np.bool_]:
     return ~blocked
 
 
+def clear_sight(scene: Scene, cameras: Vec, leds: Vec, hubs: Vec, need: NDArray[np.bool_] | None = None
+                ) -> NDArray[np.bool_]:
+    """Per frame and LED ``(f, n)``: is the line from the frame's camera ``cameras`` ``(f,3)``
+    to the LED ``leds`` ``(f,n,3)`` clear of obstacles, the ground and the targets' hubs
+    (``hubs`` ``(f,m,3)``, the scene's LED owners)? ``need``: the LEDs whose answer is wanted
+    (the others' hub test is skipped)."""
+    n_f, n = leds.shape[:2]
+    clear = line_of_sight(scene, np.repeat(cameras, n, axis=0), leds.reshape(-1, 3)).reshape(n_f, n)
+    owner = scene.led_table()[0]
+    return clear & ~occlusion.blocked_by_hubs(cameras, leds, hubs, owner, scene.hub_radius, need)
+
+
 class AnalyticRenderer:
     """Renders a scene into the frames of one rig camera, fast enough for closed loops."""
 
@@ -512,16 +524,10 @@ def _led_sources(renderers: list[AnalyticRenderer], times: Vec, R_wc: Vec, c_w: 
     share their occluders: sources with a leading camera axis, truths per camera."""
     geo = _led_geometry(renderers, times, R_wc, c_w, lit_only=not truth)
     n_c, n_f, _, n = geo.flux.shape
-    scene = renderers[0].scene
     # Occluders do not move noticeably within one exposure: test at mid-exposure only.
-    origins = np.repeat(c_w[:, :, 0].reshape(-1, 3), n, axis=0)
-    ends = geo.pos[:, :, 0].reshape(-1, 3)
-    clear = line_of_sight(scene, origins, ends)
     need = None if truth else (geo.flux[:, :, 1:] > 0).any(axis=2).reshape(n_c * n_f, n)  # only the lit LEDs'
-    clear &= ~occlusion.blocked_by_hubs(c_w[:, :, 0].reshape(-1, 3), geo.pos[:, :, 0].reshape(-1, n, 3),
-                                        geo.centres[:, :, 0].reshape(n_c * n_f, -1, 3), scene.led_table()[0],
-                                        scene.hub_radius, need).reshape(-1)
-    clear = clear.reshape(n_c, n_f, n)
+    clear = clear_sight(renderers[0].scene, c_w[:, :, 0].reshape(-1, 3), geo.pos[:, :, 0].reshape(-1, n, 3),
+                        geo.centres[:, :, 0].reshape(n_c * n_f, -1, 3), need).reshape(n_c, n_f, n)
     flux = geo.flux * clear[:, :, None, :]
     sources = Sources(uv=np.swapaxes(geo.uv[:, :, 1:], 2, 3), flux=np.swapaxes(flux[:, :, 1:], 2, 3))
     if not truth:

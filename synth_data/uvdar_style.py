@@ -13,8 +13,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from synth_data import occlusion
-from synth_data.analytic import AnalyticRenderer, camera_pose, line_of_sight
+from synth_data.analytic import AnalyticRenderer, camera_pose, clear_sight
 from synth_data.core import Frame
 
 
@@ -36,15 +35,10 @@ class UvdarStyleRenderer(AnalyticRenderer):
         R_wc, c_w = camera_pose(self.scene, self.camera, times.ravel())
         R_wc, c_w = R_wc.reshape(len(tt), 1, 3, 3), c_w.reshape(len(tt), 1, 3)
         geo = self.led_geometry(times, R_wc, c_w)
-        n_f, _, n = geo.on.shape
-        origins = np.repeat(c_w[:, 0], n, axis=0)
-        ends = geo.pos[:, 0].reshape(-1, 3)
-        clear = line_of_sight(self.scene, origins, ends)
-        owner = self.scene.led_table()[0]
-        clear &= ~occlusion.blocked_by_hubs(c_w[:, 0], geo.pos[:, 0], geo.centres[:, 0], owner,
-                                            self.scene.hub_radius).reshape(-1)
+        n_f = len(tt)
+        clear = clear_sight(self.scene, c_w[:, 0], geo.pos[:, 0], geo.centres[:, 0])
         size = disc_size(geo.cos_a[:, 0], geo.dist[:, 0])
-        visible = clear.reshape(n_f, n) & geo.facing[:, 0] & np.isfinite(geo.uv[:, 0, :, 0]) & (size > 0)
+        visible = clear & geo.facing[:, 0] & np.isfinite(geo.uv[:, 0, :, 0]) & (size > 0)
         truths = self.led_truths(times, geo, visible)
         frames = []
         for k in range(n_f):

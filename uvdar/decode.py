@@ -321,9 +321,9 @@ class UvdarDecoder:
             rows, target = sel[order], target[order]
             starts = kernels.group_starts(target)
             return [(int(k), int(k)) for k in target[starts[:-1]]], rows, starts
-        return self._shared_groups(sel, target, set(shared))
+        return self._shared_groups(sel, target)
 
-    def _shared_groups(self, sel: NDArray[np.int64], target: NDArray[np.int64], shared: set[int]
+    def _shared_groups(self, sel: NDArray[np.int64], target: NDArray[np.int64]
                        ) -> tuple[list[tuple[int, int]], NDArray[np.int64], NDArray[np.int64]]:
         """``_follow``'s groups with the instance bookkeeping of shared codes. Only a code read
         for a while names a marker's vehicle (``origin_frames``): a marker whose code is changing
