@@ -6,16 +6,20 @@ and backgrounds of the training families, other seeds), ``heldout`` (a drone fam
 and a background family, mountains, never in training) and ``unseen`` (the generalisation
 test: its own drones, ducted quads in safety colours, over coast and mountain backgrounds,
 a quarter of the frames empty; no part of its generator is in the training data, rendered
-frames or domain-randomised composites). Evaluates the weights (default: the bundled ones)
+frames or domain-randomised composites); and composites of drone sprites of a seed no
+training drew, over plain backgrounds with blobs (the quick test a user makes) and over every
+background kind. Evaluates the weights (default: the bundled ones)
 on each: COCO AP by pycocotools, AP50 by box size (< 16, 16-32, 32-96, > 96 px, and >= 16
 px: the predator within about 25 m), and at the weights' operating threshold (the one
 ``detect`` writes at) recall at IoU 0.5 and false detections per empty frame; the relative
-error of the bounding-sphere range (3.6)-(3.8) by distance bin. ``--baseline WEIGHTS``
-evaluates other weights on the same frames beside them (e.g. weights trained on the
-rendered frames alone). Speed: 752x480 frames one at a time on ``--threads`` cores, PyTorch
-and onnxruntime on the exported model.
+error of the bounding-sphere range (3.6)-(3.8) by distance bin. The detector is the two
+stages (the network's peaks verified and boxed again by ``detector.verify``); the network
+alone (``--one-stage`` of ``detect``) is evaluated on the same frames beside it, or, with
+``--baseline WEIGHTS``, other weights. Speed: 752x480 frames one at a time on ``--threads``
+cores, PyTorch and onnxruntime on the exported first stage, both with and without the
+verifier.
 
-Run: ``python benchmarks/bench_detector.py [--quick] [--baseline WEIGHTS] [--out FILE]``
+Run: ``python benchmarks/bench_detector.py [--quick] [--verifier FILE] [--baseline WEIGHTS] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -31,12 +35,14 @@ from _common import save_figure, write_result
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from detector.evaluate import evaluate  # noqa: E402
+from detector.evaluate import _matches, average_precision, evaluate  # noqa: E402
 from detector.infer import Detector, export_onnx  # noqa: E402
 from detector.model import count_parameters  # noqa: E402
+from detector.verify import load_verifier  # noqa: E402
 from detector.weights import BUNDLED_WEIGHTS, load_weights  # noqa: E402
 from sim.datasets import generate_predator_dataset  # noqa: E402
 from synth_data.predator import PredatorFrameRenderer  # noqa: E402
+from synth_data.randomise import ComposeOptions, SpriteBank, compose  # noqa: E402
 
 
 def split(root: Path, name: str, count: int) -> Path:
@@ -44,6 +50,44 @@ def split(root: Path, name: str, count: int) -> Path:
     if not (folder / "labels.csv").is_file():
         generate_predator_dataset(folder, name, count, workers=2, progress=True)
     return folder
+
+
+COMPOSITE_STYLES = {"plain": ("plain",), "any": None}  # composite backgrounds: plain colours, every kind
+
+
+def composited(detectors: dict[str, Detector], root: Path, count: int) -> dict:
+    """Each detector on 752x480 composites (``synth_data.randomise``) of a sprite bank of a seed
+    no training drew (drones of any colour and material, translucent rotors, 16-200 px, a
+    quarter of the frames empty), over plain backgrounds with blobs and over every kind: AP50,
+    and at the detector's operating threshold recall at IoU 0.5 and false detections per
+    empty frame."""
+    path = root / "sprites-200.npz"
+    if not path.is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        SpriteBank.render(400, 200, progress=True).save(path)
+    bank = SpriteBank.load(path)
+    out: dict = {name: {} for name in detectors}
+    for style, kinds in COMPOSITE_STYLES.items():
+        rng = np.random.default_rng(4242)
+        options = ComposeOptions(p_empty=0.25, box_px=(16.0, 200.0), backgrounds=kinds)
+        frames = [compose(rng, bank, 480, 752, options) for _ in range(count)]
+        gts = [f[1].astype(np.float64) for f in frames]
+        for name, det in detectors.items():
+            preds = []
+            for i in range(0, count, 8):
+                found = det.detect(np.stack([f[0] for f in frames[i:i + 8]]), threshold=0.01)
+                preds += [(d.boxes, d.scores) for d in found]
+            found = drones = false = 0
+            for gt, (boxes, scores) in zip(gts, preds):
+                keep = scores >= det.threshold
+                hits, used = _matches(gt, boxes[keep], scores[keep], 0.5)
+                found, drones = found + int(used.sum()), drones + len(gt)
+                false += int((~hits).sum()) if not len(gt) else 0
+            empty = sum(1 for g in gts if not len(g))
+            out[name][style] = {"frames": count, "drones": drones, "AP50": average_precision(gts, preds),
+                                "recall_iou50": found / max(drones, 1),
+                                "false_per_empty_frame": false / max(empty, 1), "threshold": det.threshold}
+    return out
 
 
 def speed(detector: Detector, frames: np.ndarray, repeats: int) -> float:
@@ -100,7 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="300 test and 150 held-out frames")
     ap.add_argument("--weights", default=None, help="weights (.pt); default the bundled ones")
-    ap.add_argument("--baseline", default=None, help="other weights (.pt) evaluated on the same frames")
+    ap.add_argument("--verifier", default=None, help="second stage (.pt); default the bundled one")
+    ap.add_argument("--baseline", default=None,
+                    help="other weights (.pt) evaluated on the same frames (default: the network alone)")
     ap.add_argument("--baseline-label", default=None, help="what the baseline weights are, for the report")
     ap.add_argument("--data", type=Path, default=Path("benchmarks/data/detector"), help="dataset cache")
     ap.add_argument("--threads", type=int, default=2)
@@ -110,19 +156,33 @@ def main(argv: list[str] | None = None) -> int:
         {"test": 1000, "heldout": 500, "unseen": 600}
     model, meta = load_weights(args.weights)
     results, baseline = {}, {}
-    det = Detector(args.weights, threads=args.threads)
-    base = Detector(args.baseline, threads=args.threads) if args.baseline else None
+    det = Detector(args.weights, threads=args.threads, verifier=args.verifier)
+    if args.baseline:
+        base = Detector(args.baseline, threads=args.threads)
+    elif det.verifier is not None:
+        base = Detector(args.weights, threads=args.threads, verifier=False)
+        args.baseline = args.weights or BUNDLED_WEIGHTS.name
+        args.baseline_label = "one stage (the network alone)"
+    else:
+        base = None
     for name, count in counts.items():
         folder = split(args.data, name, count)
         results[name] = evaluate(det, folder, progress=True)
         if base is not None:
             baseline[name] = evaluate(base, folder, progress=True)
+    both = {"detector": det, **({"baseline": base} if base is not None else {})}
+    composites = composited(both, args.data, 60 if args.quick else 200)
     frames = np.stack([PredatorFrameRenderer().render(99, i).image for i in range(8)])
     with tempfile.TemporaryDirectory() as tmp:
         onnx_path = export_onnx(model, Path(tmp) / "detector.onnx")
-        ort = Detector(onnx_path, threads=args.threads)
+        ort = Detector(onnx_path, threads=args.threads, verifier=args.verifier)
         repeats = 40 if args.quick else 150
         fps = {"pytorch": speed(det, frames, repeats), "onnxruntime": speed(ort, frames, repeats)}
+        if det.verifier is not None:  # the network alone, in the same run
+            fps["pytorch_one_stage"] = speed(Detector(args.weights, threads=args.threads, verifier=False),
+                                             frames, repeats)
+            fps["onnxruntime_one_stage"] = speed(Detector(onnx_path, threads=args.threads, verifier=False),
+                                                 frames, repeats)
         # The two back ends agree on the raw output.
         diff = float((det.raw(frames[:2]) - ort.raw(frames[:2])).abs().max())
     result = {
@@ -133,8 +193,15 @@ def main(argv: list[str] | None = None) -> int:
         "threads": args.threads,
         "onnx_max_abs_diff": diff,
         "operating_threshold": det.threshold,
+        "verifier": ({"file": str(args.verifier or "bundled"),
+                      "parameters": count_parameters(load_verifier(args.verifier)[0]),
+                      "training": det.verifier_meta.get("train_config"),
+                      "train_seconds": det.verifier_meta.get("train_seconds"),
+                      "windows": det.verifier_meta.get("windows")} if det.verifier is not None else None),
         **results,
-        "baseline": ({"weights": str(args.baseline), "label": args.baseline_label or Path(args.baseline).name,
+        "composites": composites["detector"],
+        "baseline": ({"composites": composites.get("baseline"), "weights": str(args.baseline),
+                      "label": args.baseline_label or Path(args.baseline).name,
                       "operating_threshold": base.threshold, "training": base.meta.get("train_config"),
                       **baseline} if base is not None else None),
         "quick": args.quick,
@@ -152,7 +219,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"{100 * res['median_rel_range_error_upto_20m']:.1f} % (bounding radius), "
                 f"{100 * res['median_rel_range_error_upto_20m_apparent_radius']:.1f} % (apparent radius)"
             )
-    print(f"frames/s: PyTorch {fps['pytorch']:.1f}, onnxruntime {fps['onnxruntime']:.1f}")
+    for label, table in composites.items():
+        for style, r in table.items():
+            print(f"{label} composites ({style} backgrounds): AP50 {r['AP50']:.3f}; at {r['threshold']:.2f}: "
+                  f"recall {r['recall_iou50']:.3f}, false per empty frame {r['false_per_empty_frame']:.3f}")
+    print("frames/s: " + ", ".join(f"{k} {v:.1f}" for k, v in fps.items()))
     return 0
 
 

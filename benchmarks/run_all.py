@@ -238,7 +238,7 @@ def headline(out: Path) -> list[str]:
         fps = det["frames_per_s_752x480"]
         rows.append(_row("detector frames/s, 752x480, 2 threads", ">= 50",
                          f"{fps['onnxruntime']:.0f} (onnxruntime), {fps['pytorch']:.0f} (PyTorch)",
-                         min(fps.values()) >= 50, "bench_detector"))
+                         min(fps["onnxruntime"], fps["pytorch"]) >= 50, "bench_detector"))
     sw = _load(out, "bench_swarm")
     if sw:
         big = [r for r in sw["scenarios"] if r["scenario"] != "matlab-50"]
@@ -691,9 +691,13 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
         lines += [
             "## Predator detector",
             "",
-            f"`bench_detector.py`: the bundled weights, {det['parameters']:,} parameters, trained on "
-            f"rendered frames on this machine's CPUs in {det['training'].get('train_seconds', 0) / 60:.0f} "
-            "min. 'test': new seeds of the rendered training families; "
+            f"`bench_detector.py`: the bundled detector. First stage {det['parameters']:,} parameters, "
+            f"trained on rendered frames on this machine's CPUs in "
+            f"{det['training'].get('train_seconds', 0) / 60:.0f} min"
+            + (f"; verifier {det['verifier']['parameters']:,} parameters, trained on "
+               f"{det['verifier']['windows']:,} windows of composites and rendered frames in "
+               f"{det['verifier']['train_seconds'] / 60:.0f} min" if det.get("verifier") else "")
+            + ". 'test': new seeds of the rendered training families; "
             "'heldout': a drone family (octo) and a background family (mountains) never in training; "
             "'unseen': the generalisation test, its own drones (ducted quads), coast and mountain "
             "backgrounds, a quarter of the frames empty, no part of its generator in the training data. "
@@ -706,7 +710,7 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "radius (thesis) | same, apparent radius |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        tables = [("bundled", det)]
+        tables = [("two stages (bundled)" if det.get("verifier") else "bundled", det)]
         if det.get("baseline"):
             base = det["baseline"]
             tables.append((base.get("label") or Path(base["weights"]).name, base))
@@ -724,6 +728,22 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
                     f"{_f(s['median_rel_range_error_upto_20m'], pct=True)} | "
                     f"{_f(s['median_rel_range_error_upto_20m_apparent_radius'], pct=True)} |"
                 )
+        if det.get("composites"):
+            lines += [
+                "",
+                "Composites (`synth_data.randomise`) of drone sprites of a seed no training drew: drones "
+                "of any colour and material with translucent rotors, 16-200 px, a quarter of the frames "
+                "empty, over plain colours with blobs (the quick test a user makes) and over every "
+                "background kind; at each detector's operating threshold:",
+                "",
+                "| detector | backgrounds | frames | AP50 | recall IoU 0.5 | false per empty frame |",
+                "|---|---|---|---|---|---|",
+            ]
+            for label, table in tables:
+                for style, r in (table.get("composites") or {}).items():
+                    lines.append(f"| {label} | {style} | {r['frames']} | {r['AP50']:.3f} | "
+                                 f"{r['recall_iou50']:.3f} at {r['threshold']:.2f} | "
+                                 f"{r['false_per_empty_frame']:.3f} |")
         lines += [
             "",
             "Range error of the bounding-sphere localisation (3.6)-(3.8) by distance (test split; "
@@ -744,7 +764,9 @@ def report(out: Path, runs: list[dict], quick: bool, plots_prefix: str = "") -> 
             "",
             f"Inference, 752x480, {det['threads']} threads: PyTorch {fps['pytorch']:.0f} frames/s, "
             f"onnxruntime {fps['onnxruntime']:.0f} frames/s "
-            f"(outputs agree to {det['onnx_max_abs_diff']:.1e}).",
+            + (f"(the network alone, same run: {fps['pytorch_one_stage']:.0f} and "
+               f"{fps['onnxruntime_one_stage']:.0f}; " if "pytorch_one_stage" in fps else "(")
+            + f"the first stage's outputs agree to {det['onnx_max_abs_diff']:.1e}).",
             "",
             f"![detector]({plots_prefix}bench_detector.png)",
             "",

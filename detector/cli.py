@@ -35,8 +35,9 @@ def _detector_eval(args: argparse.Namespace) -> int:
     from detector.evaluate import evaluate
     from detector.infer import Detector
 
-    result = evaluate(Detector(args.weights, threads=args.threads), args.data, limit=args.limit,
-                      progress=not args.quiet)
+    detector = Detector(args.weights, threads=args.threads,
+                        verifier=False if args.one_stage else args.verifier)
+    result = evaluate(detector, args.data, limit=args.limit, progress=not args.quiet)
     ap = result["coco"]
     print(f"{args.data}: {result['frames']} frames, {result['drones']} drones; AP {ap['AP']:.3f}, "
           f"AP50 {ap['AP50']:.3f}, AP small {ap['AP_small']:.3f}; median range error up to 20 m "
@@ -67,7 +68,8 @@ def _detect(args: argparse.Namespace) -> int:
 
     camera = load(args.camera)
     source = open_source(args.input, topic=args.topic)
-    detector = Detector(args.weights, camera, radius=args.radius, threshold=args.threshold)
+    detector = Detector(args.weights, camera, radius=args.radius, threshold=args.threshold,
+                        verifier=False if args.one_stage else args.verifier)
     out = Path(args.out)
     tmp = out.with_name(out.name + ".partial")
     count = frames = 0
@@ -104,7 +106,10 @@ def add_commands(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
     p.add_argument("--radius", type=float, default=0.5, help="bounding-sphere radius of the predator, m")
     p.add_argument("--weights", default=None, help="weights (.pt) or exported model (.onnx); default bundled")
     p.add_argument("--threshold", type=float, default=None,
-                   help="detection score threshold (default: the weights' operating threshold)")
+                   help="detection score threshold (default: the detector's operating threshold)")
+    p.add_argument("--verifier", default=None, help="second-stage verifier (.pt); default bundled")
+    p.add_argument("--one-stage", action="store_true",
+                   help="the network's own peaks and boxes, no verifier")
     p.add_argument("--topic", default=None, help="image topic of a ROS bag")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -132,6 +137,8 @@ def add_commands(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
                                     "of the bounding-sphere localisation by distance).")
     q.add_argument("data", help="dataset folder")
     q.add_argument("--weights", default=None, help="weights (.pt) or .onnx; default bundled")
+    q.add_argument("--verifier", default=None, help="second-stage verifier (.pt); default bundled")
+    q.add_argument("--one-stage", action="store_true", help="no verifier: the network's own peaks")
     q.add_argument("--limit", type=int, default=None, help="first N frames only")
     q.add_argument("--threads", type=int, default=2)
     q.add_argument("--out", default=None, help="write the full result as JSON")

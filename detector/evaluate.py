@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from detector.geometry import sphere_position
 from detector.infer import Detector
+from detector.verify import load_verifier, save_verifier
 from detector.weights import load_weights, save_weights
 from uvdar.camera import CameraModel, default_rgb_camera
 
@@ -293,13 +294,14 @@ def evaluate(
     }
 
 
-def calibrate_threshold(weights: str | Path, frames, count: int, per_frame: float = 0.02, batch: int = 8,
-                        progress: bool = True) -> float:
+def calibrate_threshold(weights: str | Path | None, frames, count: int, per_frame: float = 0.02,
+                        batch: int = 8, progress: bool = True, verifier: str | Path | None = None) -> float:
     """Choose the operating threshold of ``weights`` (``choose_threshold`` on ``count`` frames
     without a drone from ``frames(count, width, height)``, RGB at the detector's 752x480) and
-    write it into their metadata (``Detector`` and ``detect`` use it by default); returns it."""
+    write it into their metadata (``Detector`` and ``detect`` use it by default); with a
+    ``verifier``, the threshold of the two stages, written into the verifier's; returns it."""
     camera = default_rgb_camera()
-    detector = Detector(weights, threshold=0.01)
+    detector = Detector(weights, threshold=0.01, verifier=verifier if verifier is not None else False)
     scores, chunk = [], []
     for img in tqdm(frames(count, camera.width, camera.height), total=count, desc="empty frames",
                     unit="frame", disable=not progress):
@@ -310,8 +312,15 @@ def calibrate_threshold(weights: str | Path, frames, count: int, per_frame: floa
     if chunk:
         scores += [d.scores for d in detector.detect(np.stack(chunk))]
     threshold = choose_threshold(scores, per_frame)
+    rule = f"{per_frame:g} false detections a frame, {count} frames, no drone"
+    if verifier is not None:
+        model, meta = load_verifier(verifier)
+        save_verifier(model, verifier, {**meta, "operating_threshold": threshold,
+                                        "operating_threshold_rule": rule,
+                                        "first_stage": str(weights) if weights is not None else "bundled"})
+        return threshold
     model, meta = load_weights(weights)
     meta["operating_threshold"] = threshold
-    meta["operating_threshold_rule"] = f"{per_frame:g} false detections a frame, {count} frames, no drone"
+    meta["operating_threshold_rule"] = rule
     save_weights(model, weights, meta)
     return threshold

@@ -2,7 +2,10 @@
 
 ``Detector`` runs the network with PyTorch or, from an exported ``.onnx`` file, with
 onnxruntime (same outputs); either way the decoding and the localisation
-(``detector.geometry``) are the same code.
+(``detector.geometry``) are the same code. With a verifier (``detector.verify``, the bundled
+one by default) the network's peaks are proposals: each is looked at again in a window of
+its own scale, which scores it and gives its box; ``verifier=False`` reports the network's
+own peaks and boxes (one stage).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from detector import verify
 from detector.geometry import sphere_covariance, sphere_position
 from detector.model import CenterNet, decode
 from detector.weights import load_weights
@@ -59,9 +63,24 @@ def export_onnx(model: CenterNet, path: str | Path, opset: int = 17) -> Path:
     return path
 
 
+def _blend(a: NDArray[np.float64], b: NDArray[np.float64], w: float) -> NDArray[np.float64]:
+    """Boxes between ``a`` (weight ``1 - w``) and ``b`` (``w``): centres linearly, sizes
+    geometrically."""
+    ca, cb = (a[:, :2] + a[:, 2:]) / 2, (b[:, :2] + b[:, 2:]) / 2
+    sa, sb = np.maximum(a[:, 2:] - a[:, :2], 1e-3), np.maximum(b[:, 2:] - b[:, :2], 1e-3)
+    c, s = ca * (1 - w) + cb * w, sa ** (1 - w) * sb ** w
+    return np.concatenate([c - s / 2, c + s / 2], axis=1)
+
+
 class Detector:
     """The predator detector: ``weights`` (a ``.pt`` file, default the bundled one, or an
-    exported ``.onnx``), a camera model for the localisation, the bounding-sphere radius."""
+    exported ``.onnx``), a camera model for the localisation, the bounding-sphere radius;
+    ``verifier``: a verifier file, None for the bundled one (if there is one), False for none.
+    The first stage's peaks above ``proposal_threshold`` (at most ``proposals`` per frame) are
+    the verifier's proposals; a detection's score is the geometric mean of the two stages'
+    scores, the first's weighted by ``first_weight`` (0: the verifier's alone), and its box lies
+    between the proposal's and the verifier's (``box_blend``: 1 the verifier's, 0 the
+    proposal's; centres linearly, sizes geometrically)."""
 
     def __init__(
         self,
@@ -72,6 +91,11 @@ class Detector:
         max_detections: int = 10,
         sigma_px: float = 1.0,
         threads: int | None = None,
+        verifier: str | Path | bool | None = None,
+        proposals: int = 12,
+        proposal_threshold: float = 0.03,
+        first_weight: float = 0.5,
+        box_blend: float = 0.5,
     ) -> None:
         if radius <= 0:
             raise ValueError(f"radius must be positive, got {radius}")
@@ -79,23 +103,40 @@ class Detector:
         self.max_detections, self.sigma_px = max_detections, sigma_px
         if threads is not None:
             torch.set_num_threads(threads)
+        self.verifier, self.verifier_meta = None, {}
+        if verifier is True:
+            verifier = None
+        if verifier is not False and (verifier is not None or verify.BUNDLED_VERIFIER.is_file()):
+            self.verifier, self.verifier_meta = verify.load_verifier(verifier)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # TorchScript's deprecation notices
+                self.verifier = torch.jit.freeze(torch.jit.script(self.verifier))
         self.backend = "torch"
         self._session = None
         if weights is not None and Path(weights).suffix == ".onnx":
-            self._session = self._onnx_session(Path(weights), threads)
+            # With a verifier after it, onnxruntime's threads must not spin-wait for work once
+            # the network has run: they would take the cores from the verifier.
+            self._session = self._onnx_session(Path(weights), threads, spin=self.verifier is None)
             self.backend = "onnxruntime"
             self.meta: dict = {}
         else:
             self.model, self.meta = load_weights(weights)
             self.model = self.model.to(memory_format=torch.channels_last)
         self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
-        # The operating threshold: the caller's, else the one chosen for the weights (kept in
-        # their metadata, see ``detector.evaluate.choose_threshold``), else 0.3.
-        chosen = self.meta.get("operating_threshold")
+        self.proposals, self.proposal_threshold = proposals, proposal_threshold
+        if not 0 <= first_weight <= 1:
+            raise ValueError(f"first_weight must lie in [0, 1], got {first_weight}")
+        if not 0 <= box_blend <= 1:
+            raise ValueError(f"box_blend must lie in [0, 1], got {box_blend}")
+        self.first_weight, self.box_blend = first_weight, box_blend
+        # The operating threshold: the caller's, else the one chosen for these stages (kept in
+        # the verifier's or the weights' metadata, see ``detector.evaluate.choose_threshold``),
+        # else 0.3.
+        chosen = (self.verifier_meta if self.verifier is not None else self.meta).get("operating_threshold")
         self.threshold = float(threshold if threshold is not None else chosen if chosen is not None else 0.3)
 
     @staticmethod
-    def _onnx_session(path: Path, threads: int | None):
+    def _onnx_session(path: Path, threads: int | None, spin: bool = True):
         import onnxruntime as ort
 
         if not path.is_file():
@@ -103,6 +144,8 @@ class Detector:
         opts = ort.SessionOptions()
         if threads is not None:
             opts.intra_op_num_threads = threads
+        if not spin:
+            opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types for bad files
@@ -148,14 +191,43 @@ class Detector:
                 )
         out = []
         threshold = self.threshold if threshold is None else threshold
-        for d in decode(self.raw(imgs), k=self.max_detections, threshold=threshold):
+        batch = imgs if imgs.ndim == 4 else imgs[None]
+        if self.verifier is None:
+            found = decode(self.raw(imgs), k=self.max_detections, threshold=threshold)
+        else:
+            found = decode(self.raw(imgs), k=self.proposals, threshold=self.proposal_threshold)
+        for img, d in zip(batch, found):
             d = d.numpy().astype(np.float64)
             boxes, scores = d[:, :4], d[:, 4]
-            if self.camera is not None and len(d):
+            if self.verifier is not None:
+                boxes, scores = self._verified(img, boxes, scores, threshold)
+            if self.camera is not None and len(boxes):
                 pos = sphere_position(boxes, self.radius, self.camera)
                 cov = sphere_covariance(boxes, self.radius, self.camera, self.sigma_px)
             else:
-                pos = np.full((len(d), 3), np.nan)
-                cov = np.full((len(d), 3, 3), np.nan)
+                pos = np.full((len(boxes), 3), np.nan)
+                cov = np.full((len(boxes), 3, 3), np.nan)
             out.append(Detections(boxes, scores, pos, cov))
         return out[:1] if single else out
+
+    def _verified(self, image: NDArray[np.uint8], proposals: NDArray[np.float64], first: NDArray[np.float64],
+                  threshold: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The verifier's boxes and scores of one frame's proposals (``first``: the first
+        stage's scores): above ``threshold``, overlapping ones (IoU >= 0.5) merged into the
+        best, at most ``max_detections``."""
+        if not len(proposals):
+            return np.zeros((0, 4)), np.zeros(0)
+        windows = verify.windows_of(proposals)
+        with torch.inference_mode():
+            raw = self.verifier(verify.as_input(verify.crop_windows(image, windows))).numpy()
+        raw = raw.astype(np.float64)
+        scores = 1.0 / (1.0 + np.exp(-raw[:, 0]))
+        if self.first_weight:
+            scores = scores ** (1 - self.first_weight) * first ** self.first_weight
+        boxes = verify.decode_boxes(windows, raw[:, 1:])
+        if self.box_blend < 1:  # the verifier's box and the proposal's, blended (log size, centre)
+            boxes = _blend(proposals, boxes, self.box_blend)
+        keep = scores > threshold
+        boxes, scores = boxes[keep], scores[keep]
+        keep = verify.nms(boxes, scores)[: self.max_detections]
+        return boxes[keep], scores[keep]

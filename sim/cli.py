@@ -64,6 +64,36 @@ def _composites(banks: list[Path], crop: int):
     return CompositeSampler(banks, crop)
 
 
+def _detector_verifier(args: argparse.Namespace) -> int:
+    """``detector verifier``: the second stage, trained on windows of composites (and of a
+    rendered dataset's frames) around the first stage's proposals."""
+    from detector.infer import Detector
+    from detector.train import CropSampler, MixedSampler
+    from detector.verify import VerifierTrainConfig, train_verifier
+    from synth_data.randomise import CompositeSampler
+
+    if not 0 <= args.randomised <= 1:
+        raise ValueError(f"--randomised must lie in [0, 1], got {args.randomised}")
+    if args.data is None and args.randomised < 1:
+        raise ValueError("without a dataset folder the windows come from composites alone: --randomised 1")
+    crop = 384  # px: room around the largest drones for their windows
+    composites = CompositeSampler(args.sprites, crop)
+    sampler = composites
+    if args.data is not None and args.randomised < 1:
+        rendered = CropSampler(args.data, crop, p_object=0.85, scale=(0.85, 1.5))
+        sampler = MixedSampler([rendered, composites], [1 - args.randomised, args.randomised])
+        sampler.source = f"{args.data} and {composites.source}, {args.randomised:g} composited"
+    first = Detector(args.weights, verifier=False, threads=args.threads, max_detections=12)
+    cfg = VerifierTrainConfig(frames=args.frames, epochs=args.epochs, seed=args.seed, threads=args.threads)
+
+    def proposer(images):
+        return [(d.boxes, d.scores) for d in first.detect(images, threshold=cfg.proposal_threshold)]
+
+    path = train_verifier(sampler, proposer, args.out, cfg, progress=not args.quiet, resume=not args.restart)
+    print(f"wrote {path}")
+    return 0
+
+
 def _detector_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -71,6 +101,8 @@ def _detector_calibrate(args: argparse.Namespace) -> int:
     from synth_data.predator import FrameOptions, PredatorFrameRenderer
     from synth_data.randomise import ComposeOptions, SpriteBank, compose
 
+    if args.weights is None and args.verifier is None:
+        raise ValueError("give the weights to calibrate (--weights) or a verifier (--verifier)")
     bank = SpriteBank.load_all(args.sprites)
     options = ComposeOptions(p_empty=1.0)
     rendered = PredatorFrameRenderer(options=FrameOptions(p_empty=1.0))  # the training backgrounds
@@ -83,9 +115,9 @@ def _detector_calibrate(args: argparse.Namespace) -> int:
                 rendered.render(args.seed, k).image
 
     threshold = calibrate_threshold(args.weights, frames, args.frames, args.per_frame,
-                                    progress=not args.quiet)
+                                    progress=not args.quiet, verifier=args.verifier)
     print(f"operating threshold {threshold:.3f} ({args.per_frame:g} false detections per frame on "
-          f"{args.frames} frames without a drone) written to {args.weights}")
+          f"{args.frames} frames without a drone) written to {args.verifier or args.weights}")
     return 0
 
 
@@ -240,13 +272,35 @@ def build_parser() -> argparse.ArgumentParser:
                                     "and write into them the lowest threshold that keeps false "
                                     "detections at --per-frame per frame ('detect' uses it by "
                                     "default).")
-    q.add_argument("--weights", required=True, type=Path, help="weights (.pt), updated in place")
+    q.add_argument("--weights", default=None, type=Path,
+                   help="first-stage weights (.pt; default the bundled ones), updated in place "
+                        "without --verifier")
+    q.add_argument("--verifier", default=None, type=Path,
+                   help="a verifier (.pt): the two stages' threshold, written into it")
     q.add_argument("--sprites", nargs="+", required=True, type=Path, help="sprite banks")
     q.add_argument("--frames", type=int, default=400, help="empty 752x480 frames")
     q.add_argument("--per-frame", type=float, default=0.02, help="false detections per frame allowed")
     q.add_argument("--seed", type=int, default=9_000_001)
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=_detector_calibrate)
+    q = dsub.add_parser("verifier", help="train the second stage (resumable)",
+                        description="Train the verifier: a classifier of windows around the first "
+                                    "stage's proposals (and jittered drone boxes) in composites "
+                                    "from the sprites and crops of a rendered dataset; windows "
+                                    "cached and model checkpointed in --out, which resumes.")
+    q.add_argument("data", nargs="?", default=None, type=Path,
+                   help="rendered dataset folder (from 'detector data')")
+    q.add_argument("--sprites", nargs="+", required=True, type=Path, help="sprite banks")
+    q.add_argument("--out", required=True, type=Path, help="output folder (reused to resume)")
+    q.add_argument("--weights", default=None, help="first-stage weights (.pt); default the bundled ones")
+    q.add_argument("--randomised", type=float, default=0.5, help="share of composited images")
+    q.add_argument("--frames", type=int, default=6000, help="images the windows are taken from")
+    q.add_argument("--epochs", type=int, default=12)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--threads", type=int, default=2, help="PyTorch threads")
+    q.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=_detector_verifier)
 
     p = sub.add_parser("demo", help="the main job on its embedded defaults",
                        description="Run the default scenario (four-uvdar-one-nocomm with render "

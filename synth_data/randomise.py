@@ -252,6 +252,7 @@ class ComposeOptions:
     p_occlude: float = 0.15  # something in front of part of a drone
     distractors: float = 5.0  # mean count per 256 x 256 px
     min_contrast: float = 25.0  # DN, mean change a pasted drone makes under its coverage
+    backgrounds: tuple[str, ...] | None = None  # background kinds (BACKGROUND_KINDS), None: all
 
     def __post_init__(self) -> None:
         if not 0 <= self.p_empty <= 1:
@@ -261,6 +262,9 @@ class ComposeOptions:
             raise ValueError(f"box_px must satisfy 1 <= min <= max, got {self.box_px}")
         if self.max_drones < 1:
             raise ValueError("max_drones must be at least 1")
+        kinds = self.backgrounds
+        if kinds is not None and (not kinds or set(kinds) - set(BACKGROUND_KINDS)):
+            raise ValueError(f"backgrounds must be kinds of {', '.join(BACKGROUND_KINDS)}, got {kinds}")
 
 
 def _colour(rng: np.random.Generator) -> NDArray[np.float64]:
@@ -275,9 +279,18 @@ def _field(rng: np.random.Generator, h: int, w: int) -> Floats:
     return (t - lo) / max(hi - lo, 1e-6)
 
 
-def _random_background(rng: np.random.Generator, h: int, w: int) -> Floats:
-    """One of the randomised families (float RGB, 0-255)."""
-    kind = rng.choice(["procedural", "texture", "plain", "mosaic", "sky"], p=[0.3, 0.2, 0.2, 0.15, 0.15])
+BACKGROUND_KINDS = {"procedural": 0.26, "texture": 0.18, "plain": 0.18, "mosaic": 0.13, "sky": 0.13,
+                    "strokes": 0.12}  # and their shares
+
+
+def _random_background(rng: np.random.Generator, h: int, w: int,
+                       kinds: tuple[str, ...] | None = None) -> Floats:
+    """One of the randomised families (float RGB, 0-255); ``kinds``: drawn among these alone,
+    evenly."""
+    if kinds is None:
+        kind = rng.choice(list(BACKGROUND_KINDS), p=list(BACKGROUND_KINDS.values()))
+    else:
+        kind = kinds[int(rng.integers(len(kinds)))]
     if kind == "procedural":
         return background(rng, w, h, str(rng.choice(TRAIN_BACKGROUNDS))).astype(np.float32)
     if kind == "texture":  # two or three colours blended by smooth noise fields
@@ -299,11 +312,31 @@ def _random_background(rng: np.random.Generator, h: int, w: int) -> Floats:
             pts = np.array([[x, y]]) + rng.uniform(0, 0.5, (int(rng.integers(3, 7)), 2)) * (w, h)
             cv2.fillPoly(img, [pts.astype(np.int32)], tuple(float(c) for c in _colour(rng)), cv2.LINE_AA)
         return cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 3.0))
+    if kind == "strokes":  # short strokes strewn over a texture: wave crests, grass, rain, bark
+        img = _random_background(rng, h, w) if rng.random() < 0.5 else \
+            np.broadcast_to(_colour(rng).astype(np.float32), (h, w, 3)).copy()
+        angle = rng.uniform(0, np.pi)
+        for _ in range(int(rng.uniform(0.5, 4) * h * w / 4096)):
+            _stroke(img, rng, angle + rng.normal(0, rng.uniform(0.02, 0.4)))
+        return cv2.GaussianBlur(img, (0, 0), rng.uniform(0.3, 1.5))
     top, horizon = _colour(rng) * 0.5 + np.array([60, 100, 200]) * 0.5, _colour(rng) * 0.3 + 180 * 0.7
     frac = np.linspace(0, 1, h, dtype=np.float32)[:, None, None] * rng.uniform(0.5, 1.5)
     img = np.broadcast_to(top + (horizon - top) * np.clip(frac, 0, 1), (h, w, 3)).astype(np.float32).copy()
     clouds = np.clip(_texture(rng, h, w) * rng.uniform(1, 3) + rng.uniform(-0.5, 0.3), 0, 1)[..., None]
     return img + (np.float32(rng.uniform(180, 250)) - img) * clouds
+
+
+def _stroke(img: Floats, rng: np.random.Generator, angle: float, colour: tuple | None = None) -> None:
+    """One short stroke (2-60 px, 1-4 px thick) at ``angle``, pale, dark or any colour."""
+    h, w = img.shape[:2]
+    x, y = float(rng.uniform(0, w)), float(rng.uniform(0, h))
+    if colour is None:
+        pale = float(rng.uniform(170, 255))
+        colour = tuple(float(c) for c in (
+            np.clip(pale * rng.uniform(0.9, 1.05, 3), 0, 255) if rng.random() < 0.5 else _colour(rng)))
+    d = np.array([np.cos(angle), np.sin(angle)]) * np.exp(rng.uniform(np.log(1), np.log(30)))
+    cv2.line(img, (int(x - d[0]), int(y - d[1])), (int(x + d[0]), int(y + d[1])), colour,
+             int(rng.integers(1, 5)), cv2.LINE_AA)
 
 
 def _distractor(img: Floats, rng: np.random.Generator) -> None:
@@ -312,8 +345,8 @@ def _distractor(img: Floats, rng: np.random.Generator) -> None:
     x, y = float(rng.uniform(0, w)), float(rng.uniform(0, h))
     colour = tuple(float(c) for c in _colour(rng))
     dark = tuple(float(c) for c in rng.uniform(10, 70, 3))
-    kind = rng.choice(["bird", "insect", "leaf", "balloon", "blob", "line", "glare", "cross"],
-                      p=[0.17, 0.1, 0.12, 0.08, 0.28, 0.1, 0.07, 0.08])
+    kind = rng.choice(["bird", "insect", "leaf", "balloon", "blob", "line", "glare", "cross", "dashes"],
+                      p=[0.15, 0.09, 0.11, 0.07, 0.25, 0.09, 0.07, 0.07, 0.1])
     if kind == "bird":  # a V, or a body with wings
         s = rng.uniform(2, 16)
         lift = rng.uniform(0.1, 0.6, 2) * s
@@ -353,6 +386,11 @@ def _distractor(img: Floats, rng: np.random.Generator) -> None:
     elif kind == "glare":
         r = rng.uniform(1, 6)
         cv2.circle(img, (int(x), int(y)), int(np.ceil(r)), (255.0, 255.0, 250.0), -1, cv2.LINE_AA)
+    elif kind == "dashes":  # one to five near-parallel short strokes (glints, wakes, contrails)
+        angle = rng.uniform(0, np.pi)
+        pale = rng.random() < 0.5
+        for _ in range(int(rng.integers(1, 6))):
+            _stroke(img, rng, angle + rng.normal(0, 0.1), (255.0, 255.0, 250.0) if pale else None)
     else:  # a cross or star of thin strokes (antennas, masts, kites)
         s = rng.uniform(4, 25)
         for a in rng.uniform(0, np.pi, int(rng.integers(2, 4))):
@@ -462,7 +500,7 @@ def compose(rng: np.random.Generator, bank: SpriteBank, height: int, width: int,
             options: ComposeOptions | None = None) -> tuple[Image, NDArray[np.float32]]:
     """One randomised ``(height, width, 3)`` RGB frame and its drones' boxes ``(n, 4)``."""
     o = options or ComposeOptions()
-    img = _random_background(rng, height, width)
+    img = _random_background(rng, height, width, o.backgrounds)
     for _ in range(int(rng.poisson(o.distractors * height * width / 256**2))):
         _distractor(img, rng)
     boxes: list[NDArray[np.float64]] = []

@@ -14,6 +14,7 @@ from detector.geometry import sphere_position
 from detector.infer import Detector, export_onnx
 from detector.model import CenterNet, ModelConfig, decode
 from detector.train import gaussian_radius, targets
+from detector.verify import BUNDLED_VERIFIER, Verifier, load_verifier
 from detector.weights import BUNDLED_WEIGHTS, load_weights, save_weights
 from sim.cli import main
 from synth_data.predator import SPLITS, PredatorFrameRenderer
@@ -42,6 +43,16 @@ def test_bundled_weights_load_with_weights_only():
     assert 50_000 < sum(p.numel() for p in model.parameters()) < 1_000_000
     assert BUNDLED_WEIGHTS.stat().st_size < 5_000_000
     assert meta["train_config"]["iterations"] > 0
+
+
+def test_bundled_verifier_loads_with_weights_only_and_is_the_default():
+    model, meta = load_verifier()
+    assert isinstance(model, Verifier) and not model.training
+    assert BUNDLED_VERIFIER.stat().st_size < 5_000_000
+    assert meta["windows"] > 10_000 and 0 < meta["positives"] < meta["windows"]
+    assert 0.05 <= meta["operating_threshold"] <= 0.99
+    det = Detector()
+    assert det.verifier is not None and det.threshold == pytest.approx(meta["operating_threshold"])
 
 
 def test_bundled_detector_finds_and_localises_drones(frames):
@@ -140,6 +151,11 @@ def test_detect_cli_writes_the_contract_csv(tmp_path, frames):
         for r, box, p in zip(got, d.boxes, d.positions):
             assert np.allclose([float(r[c]) for c in ("x1", "y1", "x2", "y2")], box, atol=0.01)
             assert np.allclose([float(r[c]) for c in "xyz"], p, atol=2e-3)
+    # --one-stage: the network's own peaks, as Detector(verifier=False) gives them.
+    assert main(args + ["--one-stage"]) == 0
+    one = Detector(camera=default_rgb_camera(), radius=0.4, verifier=False)
+    expect = one.detect(np.stack([f.image for f in frames[:4]]))
+    assert len(list(csv.DictReader(out.open()))) == sum(len(d) for d in expect)
 
 
 def test_detect_cli_bad_input_exits_2_with_one_line(tmp_path, capsys):

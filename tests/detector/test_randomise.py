@@ -14,7 +14,14 @@ from detector.weights import BUNDLED_WEIGHTS, load_weights, save_weights
 from sim.cli import main
 from synth_data.drones import HELD_OUT_FAMILIES, TRAIN_FAMILIES, UNSEEN_FAMILIES, random_drone
 from synth_data.predator import SPLITS, PredatorFrameRenderer
-from synth_data.randomise import ComposeOptions, CompositeSampler, SpriteBank, SpriteRenderer, compose
+from synth_data.randomise import (
+    ComposeOptions,
+    CompositeSampler,
+    SpriteBank,
+    SpriteRenderer,
+    _random_background,
+    compose,
+)
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +88,18 @@ def test_composites_are_seeded_and_their_boxes_hold_drones(bank):
         assert len(none) == 0
     with pytest.raises(ValueError, match="p_empty"):
         ComposeOptions(p_empty=2.0)
+
+
+def test_composites_draw_the_background_kinds_asked_for():
+    for seed in range(4):
+        # A plain background is one colour per row (a vertical gradient); the others are not.
+        plain = _random_background(np.random.default_rng(seed), 64, 80, ("plain",))
+        assert np.ptp(plain, axis=1).max() < 1e-3
+        for kind in ("texture", "mosaic", "strokes"):
+            other = _random_background(np.random.default_rng(seed), 64, 80, (kind,))
+            assert np.ptp(other, axis=1).max() > 1.0
+    with pytest.raises(ValueError, match="backgrounds"):
+        ComposeOptions(backgrounds=("nebula",))
 
 
 def test_a_pasted_drone_changes_the_pixels_of_its_box(bank):
@@ -180,13 +199,14 @@ def test_calibrate_writes_the_threshold_that_detect_uses(bank_file, tmp_path):
     model, meta = load_weights(BUNDLED_WEIGHTS)
     meta.pop("operating_threshold", None)
     save_weights(model, weights, meta)
-    assert Detector(weights).threshold == pytest.approx(0.3)  # no operating threshold: 0.3
+    # The first stage alone (--weights without --verifier): no operating threshold, 0.3.
+    assert Detector(weights, verifier=False).threshold == pytest.approx(0.3)
     assert main(["detector", "calibrate", "--weights", str(weights), "--sprites", str(bank_file),
                  "--frames", "6", "--per-frame", "0.5", "--quiet"]) == 0
     chosen = load_weights(weights)[1]["operating_threshold"]
     assert 0.05 <= chosen <= 0.99
-    assert Detector(weights).threshold == pytest.approx(chosen)
-    assert Detector(weights, threshold=0.7).threshold == pytest.approx(0.7)
+    assert Detector(weights, verifier=False).threshold == pytest.approx(chosen)
+    assert Detector(weights, verifier=False, threshold=0.7).threshold == pytest.approx(0.7)
 
 
 def test_sprites_cli(tmp_path, capsys):
