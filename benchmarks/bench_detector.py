@@ -31,11 +31,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from _common import save_figure, write_result
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from detector.evaluate import _matches, average_precision, evaluate  # noqa: E402
+from detector.evaluate import average_precision, evaluate, operating_figures  # noqa: E402
 from detector.infer import Detector, export_onnx  # noqa: E402
 from detector.model import count_parameters  # noqa: E402
 from detector.verify import load_verifier  # noqa: E402
@@ -72,21 +73,21 @@ def composited(detectors: dict[str, Detector], root: Path, count: int) -> dict:
         options = ComposeOptions(p_empty=0.25, box_px=(16.0, 200.0), backgrounds=kinds)
         frames = [compose(rng, bank, 480, 752, options) for _ in range(count)]
         gts = [f[1].astype(np.float64) for f in frames]
+        labels = pd.DataFrame([{"frame": k, "x1": b[0], "y1": b[1], "x2": b[2], "y2": b[3]}
+                               for k, gt in enumerate(gts) for b in gt]
+                              + [{"frame": k} for k, gt in enumerate(gts) if not len(gt)],
+                              columns=["frame", "x1", "y1", "x2", "y2"])
         for name, det in detectors.items():
             preds = []
             for i in range(0, count, 8):
                 found = det.detect(np.stack([f[0] for f in frames[i:i + 8]]), threshold=0.01)
                 preds += [(d.boxes, d.scores) for d in found]
-            found = drones = false = 0
-            for gt, (boxes, scores) in zip(gts, preds):
-                keep = scores >= det.threshold
-                hits, used = _matches(gt, boxes[keep], scores[keep], 0.5)
-                found, drones = found + int(used.sum()), drones + len(gt)
-                false += int((~hits).sum()) if not len(gt) else 0
-            empty = sum(1 for g in gts if not len(g))
-            out[name][style] = {"frames": count, "drones": drones, "AP50": average_precision(gts, preds),
-                                "recall_iou50": found / max(drones, 1),
-                                "false_per_empty_frame": false / max(empty, 1), "threshold": det.threshold}
+            figures = operating_figures(labels, dict(enumerate(preds)), det.threshold)
+            out[name][style] = {"frames": count, "drones": len(labels.dropna()),
+                                "AP50": average_precision(gts, preds),
+                                "recall_iou50": figures["recall_iou50"],
+                                "false_per_empty_frame": figures["false_per_empty_frame"],
+                                "threshold": det.threshold}
     return out
 
 

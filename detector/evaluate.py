@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from detector.geometry import sphere_position
+from detector.geometry import box_iou, sphere_position
 from detector.infer import Detector
 from detector.verify import load_verifier, save_verifier
 from detector.weights import load_weights, save_weights
@@ -174,21 +174,11 @@ def _matches(gt: np.ndarray, boxes: np.ndarray, scores: np.ndarray,
     hits = np.zeros(len(order), bool)
     for n, k in enumerate(order):
         if len(gt):
-            ious = np.where(used, -1.0, _iou(boxes[k], gt))
+            ious = np.where(used, -1.0, box_iou(boxes[k], gt))
             j = int(np.argmax(ious))
             if ious[j] >= iou:
                 used[j] = hits[n] = True
     return hits, used
-
-
-def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    x1 = np.maximum(box[0], boxes[:, 0])
-    y1 = np.maximum(box[1], boxes[:, 1])
-    x2 = np.minimum(box[2], boxes[:, 2])
-    y2 = np.minimum(box[3], boxes[:, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    area = (box[2] - box[0]) * (box[3] - box[1])
-    return inter / (area + (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]) - inter)
 
 
 def range_table(
@@ -216,7 +206,7 @@ def range_table(
             "width_px": r.x2 - r.x1,
         }
         row["range_true_box"] = float(np.linalg.norm(sphere_position(true_box, r.radius, camera)[0]))
-        ious = _iou(true_box, boxes) if len(boxes) else np.zeros(0)
+        ious = box_iou(true_box, boxes) if len(boxes) else np.zeros(0)
         row["range"] = row["range_apparent"] = np.nan
         row["matched"] = bool(len(ious) and ious.max() >= 0.5)
         if row["matched"]:

@@ -78,3 +78,14 @@ def sphere_covariance(
         jr = (sphere_position(b, r + dr, camera) - sphere_position(b, r - dr, camera)) / (2 * dr)
         cov += sigma_radius**2 * np.einsum("ni,nj->nij", jr, jr)
     return cov
+
+
+def box_iou(box: NDArray[np.floating], boxes: NDArray[np.floating]) -> NDArray[np.float64]:
+    """IoU of one box (x1, y1, x2, y2) with each of ``boxes`` ``(n,4)``."""
+    x1 = np.maximum(box[0], boxes[:, 0])
+    y1 = np.maximum(box[1], boxes[:, 1])
+    x2 = np.minimum(box[2], boxes[:, 2])
+    y2 = np.minimum(box[3], boxes[:, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    return inter / (area + (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]) - inter)

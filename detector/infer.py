@@ -92,8 +92,8 @@ class Detector:
         sigma_px: float = 1.0,
         threads: int | None = None,
         verifier: str | Path | bool | None = None,
-        proposals: int = 12,
-        proposal_threshold: float = 0.03,
+        proposals: int = verify.PROPOSALS,
+        proposal_threshold: float = verify.PROPOSAL_THRESHOLD,
         first_weight: float = 0.5,
         box_blend: float = 0.5,
     ) -> None:

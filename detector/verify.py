@@ -36,11 +36,14 @@ from numpy.typing import NDArray
 from torch import Tensor, nn
 from tqdm import tqdm
 
+from detector.geometry import box_iou
 from detector.weights import load_model, save_model
 
 SIZE = 48  # px, the window's side after resampling
 CONTEXT = 1.6  # window side over the proposal's longer side
 MIN_SIDE = 10.0  # px, the smallest window taken from the frame
+PROPOSALS = 12  # the first stage's peaks a frame the verifier looks at, at most
+PROPOSAL_THRESHOLD = 0.03  # the first stage's score of a proposal
 FORMAT = "uvdar-escape-verifier/1"
 BUNDLED_VERIFIER = Path(__file__).parent / "data" / "verifier.pt"
 
@@ -177,29 +180,11 @@ def nms(boxes: NDArray[np.floating], scores: NDArray[np.floating], iou: float = 
     """Indices of the boxes kept by greedy non-maximum suppression, best score first."""
     order = np.argsort(-scores, kind="stable")
     keep = []
-    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
     while len(order):
         i, rest = order[0], order[1:]
         keep.append(i)
-        x1 = np.maximum(boxes[i, 0], boxes[rest, 0])
-        y1 = np.maximum(boxes[i, 1], boxes[rest, 1])
-        x2 = np.minimum(boxes[i, 2], boxes[rest, 2])
-        y2 = np.minimum(boxes[i, 3], boxes[rest, 3])
-        inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-        order = rest[inter / (area[i] + area[rest] - inter + 1e-9) < iou]
+        order = rest[box_iou(boxes[i], boxes[rest]) < iou]
     return np.asarray(keep, np.int64)
-
-
-def _ious(boxes: NDArray[np.floating], gt: NDArray[np.floating]) -> NDArray[np.float64]:
-    """IoU matrix ``(n, m)`` of two box sets."""
-    if not len(boxes) or not len(gt):
-        return np.zeros((len(boxes), len(gt)))
-    lt = np.maximum(boxes[:, None, :2], gt[None, :, :2])
-    rb = np.minimum(boxes[:, None, 2:], gt[None, :, 2:])
-    inter = np.clip(rb - lt, 0, None).prod(axis=2)
-    a = (boxes[:, 2:] - boxes[:, :2]).prod(axis=1)
-    b = (gt[:, 2:] - gt[:, :2]).prod(axis=1)
-    return inter / (a[:, None] + b[None, :] - inter)
 
 
 # A window is a positive when a drone's centre lies within CENTRED of its side from the

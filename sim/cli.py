@@ -69,7 +69,7 @@ def _detector_verifier(args: argparse.Namespace) -> int:
     rendered dataset's frames) around the first stage's proposals."""
     from detector.infer import Detector
     from detector.train import CropSampler, MixedSampler
-    from detector.verify import VerifierTrainConfig, train_verifier
+    from detector.verify import PROPOSALS, VerifierTrainConfig, train_verifier
     from synth_data.randomise import CompositeSampler
 
     if not 0 <= args.randomised <= 1:
@@ -83,7 +83,7 @@ def _detector_verifier(args: argparse.Namespace) -> int:
         rendered = CropSampler(args.data, crop, p_object=0.85, scale=(0.85, 1.5))
         sampler = MixedSampler([rendered, composites], [1 - args.randomised, args.randomised])
         sampler.source = f"{args.data} and {composites.source}, {args.randomised:g} composited"
-    first = Detector(args.weights, verifier=False, threads=args.threads, max_detections=12)
+    first = Detector(args.weights, verifier=False, threads=args.threads, max_detections=PROPOSALS)
     cfg = VerifierTrainConfig(frames=args.frames, epochs=args.epochs, seed=args.seed, threads=args.threads)
 
     def proposer(images):

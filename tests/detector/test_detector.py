@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from detector.evaluate import _iou, coco_ap
-from detector.geometry import sphere_position
+from detector.evaluate import coco_ap
+from detector.geometry import box_iou, sphere_position
 from detector.infer import Detector, export_onnx
 from detector.model import CenterNet, ModelConfig, decode
 from detector.train import gaussian_radius, targets
@@ -62,7 +62,7 @@ def test_bundled_detector_finds_and_localises_drones(frames):
     found, errors = 0, []
     for f, d in zip(frames, Detector(camera=cam).detect(np.stack([f.image for f in frames]))):
         truth = f.drones[0]
-        if len(d) and _iou(np.array(truth.box), d.boxes[:1])[0] >= 0.5:
+        if len(d) and box_iou(np.array(truth.box), d.boxes[:1])[0] >= 0.5:
             found += 1
             # Localise with the drone's apparent radius (half its mean silhouette width).
             p = sphere_position(d.boxes[:1], truth.apparent_radius, cam)[0]

@@ -25,11 +25,6 @@ from synth_data.randomise import (
 
 
 @pytest.fixture(scope="module")
-def bank_file(tmp_path_factory):
-    return SpriteBank.render(12, 5, progress=False).save(tmp_path_factory.mktemp("sprites") / "bank.npz")
-
-
-@pytest.fixture(scope="module")
 def bank(bank_file):
     return SpriteBank.load(bank_file)
 

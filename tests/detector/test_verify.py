@@ -23,12 +23,7 @@ from detector.verify import (
     windows_of,
 )
 from sim.cli import main
-from synth_data.randomise import CompositeSampler, SpriteBank
-
-
-@pytest.fixture(scope="module")
-def bank_file(tmp_path_factory):
-    return SpriteBank.render(10, 11, progress=False).save(tmp_path_factory.mktemp("sprites") / "bank.npz")
+from synth_data.randomise import CompositeSampler
 
 
 def test_windows_are_square_around_the_box_and_never_tiny():
